@@ -1,0 +1,5 @@
+import sys
+
+from neuroctl.cli import main
+
+sys.exit(main())

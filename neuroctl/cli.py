@@ -1,0 +1,92 @@
+"""The ``neuroctl`` command: one subcommand per job, each importing only what it needs.
+
+Each ``neuroctl/cmd_*.py`` module imports nothing heavy at module level and provides
+``HELP`` (one line), ``DESCRIPTION`` (the --help text), ``add_arguments(parser)`` and
+``main(args) -> int``.  So ``neuroctl run --help`` works on an edge device without torch or scipy.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from runtime.yamlconf import UserError
+
+# (subcommand, module) in the order --help lists them.
+COMMANDS = [
+    ("plants", "neuroctl.cmd_plants"),
+    ("mpc-data", "neuroctl.cmd_mpc_data"),
+    ("train", "neuroctl.cmd_train"),
+    ("eval", "neuroctl.cmd_eval"),
+    ("sil", "neuroctl.cmd_sil"),
+    ("sim", "neuroctl.cmd_sim"),
+    ("run", "neuroctl.cmd_run"),
+    ("setpoint", "neuroctl.cmd_setpoint"),
+]
+
+EPILOG = """\
+typical workflow:
+  neuroctl plants                                      what plants exist
+  neuroctl mpc-data --plant paper_machine --profile jump --samples 100000 --out data/pm_jump.npz
+  neuroctl train imitation --arch lstmsnn --plant paper_machine --data data/pm_*.npz \\
+      --out exported_models/paper_machine_lstmsnn.onnx
+  neuroctl eval --plant paper_machine --model exported_models/paper_machine_lstmsnn.onnx --setpoint 2 5 10
+  neuroctl sil --plant siso --model exported_models/siso_ddpg.onnx --transport zenoh --setpoint 5
+  neuroctl run --config deploy.yaml                    the edge runtime
+
+'neuroctl COMMAND --help' explains each command.
+"""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="neuroctl",
+        description="Learned process controllers: train on a workstation, deploy an ONNX model to the edge.",
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name, module_name in COMMANDS:
+        try:
+            module = importlib.import_module(module_name)
+        except ModuleNotFoundError as exc:
+            if exc.name == module_name:
+                continue  # a command not present in this build
+            raise
+        p = sub.add_parser(
+            name, help=module.HELP, description=getattr(module, "DESCRIPTION", module.HELP),
+            formatter_class=argparse.RawDescriptionHelpFormatter,
+        )
+        module.add_arguments(p)
+        p.set_defaults(_module=module)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "_module", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args._module.main(args) or 0)
+    except UserError as exc:
+        print(f"neuroctl {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"neuroctl {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except ModuleNotFoundError as exc:
+        extra = {"torch": "train", "osqp": "train", "gymnasium": "train", "scipy": "sim", "control": "sim",
+                 "onnxruntime": "runtime", "zenoh": "runtime", "can": "runtime", "cantools": "runtime",
+                 "matplotlib": "sim", "tqdm": "train"}.get((exc.name or "").split(".")[0])
+        if extra is None:
+            raise
+        print(f"neuroctl {args.command}: error: this command needs '{exc.name}', which is not installed; "
+              f"install it with: pip install 'neuroctl[{extra}]'", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

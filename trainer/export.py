@@ -1,0 +1,162 @@
+"""Export a trained torch policy to one ONNX file plus its manifest (docs/manifest.md).
+
+Shared by imitation learning and DDPG, so that every model the runtime meets is made the same
+way: engineering units in and out (normalisation inside the graph), a float32 window input
+``[batch, window, width]``, and a manifest that says everything the runtime must not guess.
+The export is checked against torch on random windows before the files are written.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import hashlib
+import io
+import json
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from runtime.features import FeatureSpec
+from sim_bridge.plant_spec import PlantSpec
+
+MANIFEST_FORMAT = "neuroctl.manifest/1"
+OPSET = 17
+INPUT_NAME, OUTPUT_NAME = "features", "action"
+
+
+def sha256_file(path: str | Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def manifest_path_for(onnx_path: str | Path) -> Path:
+    p = Path(onnx_path)
+    return p.with_name(p.stem + ".manifest.json")
+
+
+@dataclass
+class ExportRecord:
+    """What the manifest says about how the model was made (free-form ``training`` section)."""
+
+    algorithm: str
+    command: str
+    seed: int
+    duration_s: float
+    device: str = "cpu"
+    arch: str | None = None
+    datasets: list[dict[str, Any]] = field(default_factory=list)
+    hyperparameters: dict[str, Any] = field(default_factory=dict)
+    metrics: dict[str, Any] = field(default_factory=dict)
+
+
+def export_policy(
+    policy: torch.nn.Module,
+    out: str | Path,
+    *,
+    plant: PlantSpec,
+    features: FeatureSpec,
+    action_kind: str,
+    record: ExportRecord,
+    normalisation: str,
+    u_min: np.ndarray | None = None,
+    u_max: np.ndarray | None = None,
+    du_max: np.ndarray | None = None,
+    parity_samples: np.ndarray | None = None,
+    tolerance: float = 1e-5,
+) -> Path:
+    """Write ``out`` (.onnx) and its manifest; return the manifest path.
+
+    ``parity_samples`` are representative windows (N, window, width); random windows around them
+    are also checked, so the parity test covers the operating range and not only zeros.
+    """
+    if action_kind not in ("absolute", "increment"):
+        raise ValueError(f"action_kind must be 'absolute' or 'increment', got {action_kind!r}")
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    policy = policy.to("cpu").eval()
+    example = torch.zeros(2, features.window, features.width)
+    buf = io.BytesIO()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        # The TorchScript exporter: small graphs, no onnxscript dependency, ~1 s.
+        torch.onnx.export(
+            policy, (example,), buf, input_names=[INPUT_NAME], output_names=[OUTPUT_NAME],
+            opset_version=OPSET, dynamic_axes={INPUT_NAME: {0: "batch"}, OUTPUT_NAME: {0: "batch"}},
+            dynamo=False,
+        )
+    out.write_bytes(buf.getvalue())
+
+    check_parity(policy, out, features, parity_samples, tolerance)
+
+    manifest = {
+        "format": MANIFEST_FORMAT,
+        "name": out.stem,
+        "model_file": out.name,
+        "sha256": sha256_file(out),
+        "plant": {
+            "name": plant.name, "ts": plant.ts, "n_u": plant.n_u, "n_y": plant.n_y,
+            "inputs": list(plant.inputs), "outputs": list(plant.outputs),
+        },
+        "onnx": {"opset": OPSET, "input": INPUT_NAME, "output": OUTPUT_NAME, "dtype": "float32"},
+        "features": features.to_dict(),
+        "action": {"kind": action_kind},
+        "bounds": {
+            "u_min": np.asarray(plant.u_min if u_min is None else u_min, float).tolist(),
+            "u_max": np.asarray(plant.u_max if u_max is None else u_max, float).tolist(),
+            "du_max": np.asarray(plant.du_max if du_max is None else du_max, float).tolist(),
+        },
+        "normalisation": {"inside_model": True, "description": normalisation},
+        "training": {k: v for k, v in record.__dict__.items() if v is not None},
+        "created": dt.datetime.now(dt.timezone.utc).replace(microsecond=0).isoformat(),
+        "neuroctl_version": _version(),
+    }
+    mpath = manifest_path_for(out)
+    mpath.write_text(json.dumps(manifest, indent=2) + "\n")
+    return mpath
+
+
+def check_parity(
+    policy: torch.nn.Module, onnx_path: Path, features: FeatureSpec,
+    samples: np.ndarray | None = None, tolerance: float = 1e-5, n_random: int = 256, seed: int = 0,
+) -> float:
+    """Max abs difference between torch and onnxruntime on random windows; raise if > tolerance.
+
+    The tolerance is relative to the output's scale (1 + |u|), since u is in engineering units
+    (up to 100 here) and float32 keeps about 7 significant digits.
+    """
+    import onnxruntime as ort
+
+    rng = np.random.default_rng(seed)
+    if samples is None or len(samples) == 0:
+        x = rng.normal(size=(n_random, features.window, features.width))
+    else:
+        picks = samples[rng.integers(0, len(samples), n_random)]
+        scale = np.std(samples, axis=(0, 1), keepdims=True) + 1e-3
+        x = picks + 0.1 * scale * rng.normal(size=picks.shape)
+    x = x.astype(np.float32)
+    opts = ort.SessionOptions()
+    opts.intra_op_num_threads = 1
+    sess = ort.InferenceSession(str(onnx_path), opts, providers=["CPUExecutionProvider"])
+    got = sess.run(None, {INPUT_NAME: x})[0]
+    with torch.no_grad():
+        want = policy(torch.from_numpy(x)).numpy()
+    err = float(np.max(np.abs(got - want) / (1.0 + np.abs(want))))
+    if not err <= tolerance:
+        raise RuntimeError(f"ONNX export of {onnx_path.name} disagrees with torch: {err:.3g} > {tolerance}")
+    return err
+
+
+def _version() -> str:
+    try:
+        from importlib.metadata import version
+
+        return version("neuroctl")
+    except Exception:  # noqa: BLE001 - running from a source tree without installation
+        return "0+source"
