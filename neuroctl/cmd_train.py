@@ -1,0 +1,43 @@
+"""neuroctl train {imitation,ddpg}: the two ways neuroctl learns a controller."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+
+HELP = "train a policy: 'imitation' of the MPC teacher (LSTMSNN, NN, LSTM) or 'ddpg' by interaction"
+DESCRIPTION = """\
+Train a controller and export it to ONNX with its manifest (docs/manifest.md).
+
+  imitation  learn the MPC teacher's closed-loop behaviour from data sets made by 'neuroctl mpc-data'
+  ddpg       learn a policy by interacting with the simulated plant (deep deterministic policy gradient)
+
+Training uses the CPU with one thread by default, and CUDA when the workstation has it.
+'neuroctl train imitation --help' and 'neuroctl train ddpg --help' explain each.
+"""
+
+ALGORITHMS = [("imitation", "neuroctl.cmd_train_imitation"), ("ddpg", "neuroctl.cmd_train_ddpg")]
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    sub = p.add_subparsers(dest="algorithm", metavar="ALGORITHM")
+    for name, module_name in ALGORITHMS:
+        try:
+            module = importlib.import_module(module_name)
+        except ModuleNotFoundError as exc:
+            if exc.name == module_name:
+                continue
+            raise
+        sp = sub.add_parser(name, help=module.HELP, description=module.DESCRIPTION,
+                            formatter_class=argparse.RawDescriptionHelpFormatter)
+        module.add_arguments(sp)
+        sp.set_defaults(_train_module=module)
+    p.set_defaults(_train_parser=p)
+
+
+def main(args: argparse.Namespace) -> int:
+    module = getattr(args, "_train_module", None)
+    if module is None:
+        args._train_parser.print_help()
+        return 2
+    return int(module.main(args) or 0)
