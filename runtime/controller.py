@@ -1,0 +1,286 @@
+"""The controller core: one sample in, one bounded input out.  No I/O, no clocks, no threads.
+
+``ControllerCore`` is what evaluation, the trainers, the SIL bridge and the edge loop all run, so
+a model behaves the same everywhere.  Per sample k:
+
+    y[k], y_sp[k] --validate--> History.push(y, y_sp, u[k-1]) --onnxruntime--> raw
+        raw --action.kind--> command (absolute: raw;  increment: u[k-1] + raw)
+        command --LIMIT--> u[k]  (the one point where bounds and rate limits are enforced)
+
+The limit, ros2_control style, sits after everything that proposes an input (the model or the
+fallback) and before anything is returned:  u = clip(clip(cmd, u[k-1] - du_max, u[k-1] + du_max),
+u_min, u_max).  The input bounds win over the rate limit (if u[k-1] lies outside tightened
+bounds, u jumps inside at once).  ``u[k]`` is then what the history feeds back as ``u_prev``, so
+the model always sees the input that was really applied.
+
+Fallback.  The core falls back when the model output is not finite (``model_nonfinite``), the
+measurement is invalid (``invalid_measurement``), there is no valid set point yet
+(``no_setpoint``) or when the loop says so with ``fallback(t, reason)`` (e.g. ``stale``
+measurements).  ``hold`` keeps the last applied input, ``safe`` moves towards a configured value;
+both go through the same limit (so a safe value is approached at the rate limit).  While in
+fallback the history keeps being fed (last valid measurement, current set point, applied input)
+so that the window stays one row per sample; when valid data return, the model's output is
+rate-limited from the held input: the recovery is bumpless.
+
+Rejected inputs (wrong length, not finite, not numbers) are counted by reason, never raised: bad
+data must not stop a control loop.  An invalid set point keeps the last valid one in force.
+
+    core = ControllerCore.from_manifest("exported_models/siso_ddpg.onnx", plant_spec)
+    core.reset(u0)
+    u = core.update(y, y_sp, t)          # every sample
+    u = core.fallback(t, "stale")        # the loop's call when no fresh measurement came
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from math import isfinite
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from runtime.features import History
+from runtime.manifest import Manifest, check_against_plant, load_manifest, open_verified_session
+
+if TYPE_CHECKING:
+    from sim_bridge.plant_spec import PlantSpec
+
+FALLBACK_MODES = ("hold", "safe")
+# Reasons the core itself detects; the loop may pass any other short word (e.g. "stale").
+MODEL_NONFINITE = "model_nonfinite"
+INVALID_MEASUREMENT = "invalid_measurement"
+NO_SETPOINT = "no_setpoint"
+STALE = "stale"
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Hard input limits: bounds per input and the largest move per sample (du_max, > 0)."""
+
+    u_min: np.ndarray
+    u_max: np.ndarray
+    du_max: np.ndarray
+
+    @classmethod
+    def of(cls, u_min, u_max, du_max, n_u: int) -> Limits:
+        arrs = [np.array(np.broadcast_to(np.asarray(v, float), (n_u,))) for v in (u_min, u_max, du_max)]
+        lo, hi, du = arrs
+        if not all(np.all(np.isfinite(a)) for a in arrs):
+            raise ValueError("limits must be finite")
+        if np.any(lo >= hi):
+            raise ValueError(f"each u_min must be < u_max, got {lo.tolist()} and {hi.tolist()}")
+        if np.any(du <= 0):
+            raise ValueError(f"du_max must be > 0, got {du.tolist()}")
+        for a in arrs:
+            a.setflags(write=False)
+        return cls(lo, hi, du)
+
+    @classmethod
+    def from_manifest(cls, m: Manifest) -> Limits:
+        return cls.of(m.u_min, m.u_max, m.du_max, m.n_u)
+
+    def looser_than(self, outer: Limits) -> list[str]:
+        """What in ``self`` is looser than ``outer`` (empty when every limit is as tight or tighter)."""
+        out = []
+        if np.any(self.u_min < outer.u_min):
+            out.append(f"u_min {self.u_min.tolist()} below {outer.u_min.tolist()}")
+        if np.any(self.u_max > outer.u_max):
+            out.append(f"u_max {self.u_max.tolist()} above {outer.u_max.tolist()}")
+        if np.any(self.du_max > outer.du_max):
+            out.append(f"du_max {self.du_max.tolist()} above {outer.du_max.tolist()}")
+        return out
+
+
+@dataclass(frozen=True)
+class FallbackPolicy:
+    """``hold``: keep the last applied input; ``safe``: go to ``safe_u`` (at the rate limit)."""
+
+    mode: str = "hold"
+    safe_u: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.mode not in FALLBACK_MODES:
+            raise ValueError(f"fallback mode must be one of {FALLBACK_MODES}, got {self.mode!r}")
+        if self.mode == "safe" and self.safe_u is None:
+            raise ValueError("fallback mode 'safe' needs safe_u")
+
+
+@dataclass
+class CoreCounters:
+    steps: int = 0                    # update() + fallback() calls since reset
+    model_steps: int = 0              # samples whose input came from the model
+    fallback_steps: dict[str, int] = field(default_factory=dict)   # reason -> samples in fallback
+    fallback_entries: int = 0         # model -> fallback transitions
+    rejected: dict[str, int] = field(default_factory=dict)         # reason -> rejected y / y_sp
+    limited: dict[str, int] = field(default_factory=dict)          # "rate" / "bounds" -> samples clipped
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"steps": self.steps, "model_steps": self.model_steps, "fallback_steps": dict(self.fallback_steps),
+                "fallback_entries": self.fallback_entries, "rejected": dict(self.rejected),
+                "limited": dict(self.limited)}
+
+
+def _bump(d: dict[str, int], key: str) -> None:
+    d[key] = d.get(key, 0) + 1
+
+
+class ControllerCore:
+    """Runs one manifest's model under limits and a fallback policy (see the module docstring)."""
+
+    def __init__(self, manifest: Manifest, session, *, limits: Limits | None = None,
+                 fallback: FallbackPolicy | None = None) -> None:
+        self.manifest = manifest
+        self.n_u, self.n_y = manifest.n_u, manifest.n_y
+        outer = Limits.from_manifest(manifest)
+        self.limits = outer if limits is None else limits
+        looser = self.limits.looser_than(outer)
+        if looser:
+            raise ValueError(f"limits may only tighten the manifest's bounds ({manifest.path}): " + "; ".join(looser))
+        self.fallback_policy = fallback or FallbackPolicy()
+        if self.fallback_policy.safe_u is not None:
+            safe = np.asarray(self.fallback_policy.safe_u, float).reshape(-1)
+            if safe.shape != (self.n_u,) or not np.all(np.isfinite(safe)):
+                raise ValueError(f"safe_u must be {self.n_u} finite numbers, got {safe.tolist()}")
+            self._safe_u = safe
+        else:
+            self._safe_u = None
+        self._sess = session
+        self._increment = manifest.action_kind == "increment"
+        self.history = History(manifest.features)
+        # Preallocated model input: History writes the window into the very array fed to onnxruntime.
+        self._feed = {manifest.input_name: self.history.buf}
+        self._out_names = [manifest.output_name]
+        # The limit arithmetic runs on Python floats: for the 1-4 inputs of a process loop that is
+        # several times faster than numpy's per-call overhead (np.clip alone costs ~3 us).
+        self._u_min = self.limits.u_min.tolist()
+        self._u_max = self.limits.u_max.tolist()
+        self._du_max = self.limits.du_max.tolist()
+        self._safe_list = None if self._safe_u is None else self._safe_u.tolist()
+        self._u: list[float] = [0.0] * self.n_u   # u[k-1] before a step, u[k] after
+        self._y = np.zeros(self.n_y)               # last valid measurement
+        self._sp = np.zeros(self.n_y)              # set point in force
+        self.counters = CoreCounters()
+        self.mode = "model"
+        self.fallback_reason: str | None = None
+        self.last_t: float | None = None
+        self.last_raw: list[float] | None = None   # the model's last output, for status and debugging
+        self._have_y = self._have_sp = False
+
+    @classmethod
+    def from_manifest(cls, path: str | Path, plant_spec: PlantSpec | None = None, *, limits: Limits | None = None,
+                      fallback: FallbackPolicy | None = None, intra_op_threads: int = 1) -> ControllerCore:
+        """Load ``path`` (.onnx or .manifest.json), verify sha256 and graph, optionally check the plant.
+
+        Raises ``ConfigError`` (naming the manifest file and key) when anything does not match.
+        """
+        manifest = load_manifest(path)
+        if plant_spec is not None:
+            check_against_plant(manifest, plant_spec)
+        session = open_verified_session(manifest, intra_op_threads=intra_op_threads)
+        return cls(manifest, session, limits=limits, fallback=fallback)
+
+    # --- state -------------------------------------------------------------------------------
+
+    def reset(self, u0) -> None:
+        """Start a run from rest with ``u0`` applied before the first sample; counters restart."""
+        u0 = np.asarray(u0, float).reshape(-1)
+        if u0.shape != (self.n_u,) or not np.all(np.isfinite(u0)):
+            raise ValueError(f"u0 must be {self.n_u} finite numbers, got {u0.tolist()}")
+        self._u = u0.tolist()
+        self.history.reset()
+        self.counters = CoreCounters()
+        self.mode, self.fallback_reason, self.last_t, self.last_raw = "model", None, None, None
+        self._have_y = self._have_sp = False
+
+    @property
+    def u(self) -> np.ndarray:
+        """The input applied last."""
+        return np.array(self._u)
+
+    def status(self) -> dict[str, Any]:
+        return {"mode": self.mode, "fallback_reason": self.fallback_reason, "u": list(self._u),
+                **self.counters.as_dict()}
+
+    # --- the step ------------------------------------------------------------------------------
+
+    def update(self, y, y_sp, t: float) -> np.ndarray:
+        """Sample k: read y[k] and y_sp[k], return u[k] (a fresh array) to apply over [k, k+1)."""
+        if self._accept(y_sp, self._sp, "setpoint"):
+            self._have_sp = True
+        if not self._accept(y, self._y, "y"):
+            return self._fallback_step(t, INVALID_MEASUREMENT, pushed=False)
+        self._have_y = True
+        if not self._have_sp:
+            return self._fallback_step(t, NO_SETPOINT, pushed=False)
+        self.history.push(self._y, self._sp, self._u)  # writes the fed buffer in place
+        raw = self._sess.run(self._out_names, self._feed)[0][0].tolist()
+        self.last_raw = raw
+        cmd = [p + r for p, r in zip(self._u, raw)] if self._increment else raw
+        for v in cmd:
+            if not isfinite(v):
+                return self._fallback_step(t, MODEL_NONFINITE, pushed=True)
+        self._limit(cmd)
+        c = self.counters
+        c.steps += 1
+        c.model_steps += 1
+        self.mode, self.fallback_reason, self.last_t = "model", None, t
+        return np.array(self._u)
+
+    def fallback(self, t: float, reason: str) -> np.ndarray:
+        """Sample k without a usable measurement: the fallback input (limited), history still fed."""
+        return self._fallback_step(t, reason, pushed=False)
+
+    def _fallback_step(self, t: float, reason: str, *, pushed: bool) -> np.ndarray:
+        if not pushed and self._have_y and self._have_sp:
+            # One row per sample even without news, so the window's u_prev rows stay the inputs
+            # really applied and the model resumes on a coherent window.
+            self.history.push(self._y, self._sp, self._u)
+        self._limit(list(self._u) if self.fallback_policy.mode == "hold" else self._safe_list)
+        c = self.counters
+        c.steps += 1
+        _bump(c.fallback_steps, reason)
+        if self.mode != "fallback":
+            c.fallback_entries += 1
+        self.mode, self.fallback_reason, self.last_t = "fallback", reason, t
+        return np.array(self._u)
+
+    def _limit(self, cmd: list[float]) -> None:
+        """THE limit point: rate limit around u[k-1], then the bounds (which win); sets u[k]."""
+        prev, du, lo, hi = self._u, self._du_max, self._u_min, self._u_max
+        out = []
+        rate_hit = bound_hit = False
+        for i, v in enumerate(cmd):
+            p, d = prev[i], du[i]
+            if v > p + d:
+                v, rate_hit = p + d, True
+            elif v < p - d:
+                v, rate_hit = p - d, True
+            if v > hi[i]:
+                v, bound_hit = hi[i], True
+            elif v < lo[i]:
+                v, bound_hit = lo[i], True
+            out.append(v)
+        self._u = out
+        if rate_hit:
+            _bump(self.counters.limited, "rate")
+        if bound_hit:
+            _bump(self.counters.limited, "bounds")
+
+    def _accept(self, value, into: np.ndarray, what: str) -> bool:
+        """Copy a valid vector into ``into``; count and refuse anything else."""
+        try:
+            a = np.asarray(value, dtype=float)
+        except (TypeError, ValueError):
+            _bump(self.counters.rejected, f"{what}_type")
+            return False
+        if a.size != into.size:
+            _bump(self.counters.rejected, f"{what}_length")
+            return False
+        vals = a.tolist() if a.ndim == 1 else a.reshape(-1).tolist()
+        for v in vals:
+            if not isfinite(v):
+                _bump(self.counters.rejected, f"{what}_nonfinite")
+                return False
+        into[:] = vals
+        return True

@@ -1,0 +1,431 @@
+"""Load and verify a model manifest (docs/manifest.md, ``neuroctl.manifest/1``) and its ONNX file.
+
+The manifest is the whole contract between whoever made the model and the runtime, so nothing is
+guessed and nothing is ignored: every key is type-checked, unknown keys are rejected, the ONNX
+file's sha256 must match, and the graph's input/output names, element type and shapes must be the
+ones the manifest promises.  Errors are ``ConfigError`` naming the manifest file, the key, the
+value found and what was expected.
+
+Only onnxruntime reads the graph (its session metadata plus one trial inference); the ``onnx``
+package is a training-side dependency that an edge device does not have.  The opset and the
+"no external data" rule are read from the file's protobuf framing with a few lines of code here.
+
+    manifest = load_manifest("exported_models/siso_ddpg.onnx")     # or the .manifest.json path
+    session = open_verified_session(manifest)                      # sha256 + graph checks
+    check_against_plant(manifest, plant_spec)                      # optional: name, ts, sizes, bounds
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from runtime.features import SIGNALS, FeatureSpec
+from runtime.yamlconf import ConfigError, Section
+
+if TYPE_CHECKING:  # only for type hints: the runtime never needs a plant description
+    import onnxruntime
+
+    from sim_bridge.plant_spec import PlantSpec
+
+MANIFEST_FORMAT = "neuroctl.manifest/1"
+MANIFEST_SUFFIX = ".manifest.json"
+MIN_OPSET = 17
+ACTION_KINDS = ("absolute", "increment")
+TOP_KEYS = (
+    "format", "name", "model_file", "sha256", "plant", "onnx", "features", "action", "bounds",
+    "normalisation", "training", "created", "neuroctl_version",
+)
+PLANT_KEYS = ("name", "ts", "n_u", "n_y", "inputs", "outputs")
+ONNX_KEYS = ("opset", "input", "output", "dtype")
+FEATURE_KEYS = ("signals", "window", "width", "e_int_limit")
+BOUND_KEYS = ("u_min", "u_max", "du_max")
+_SHA256 = re.compile(r"^[0-9a-f]{64}$")
+# Relative tolerance when comparing sample times and bounds written as decimal floats in JSON/YAML.
+_TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class Manifest:
+    """A validated manifest; ``model_path`` is resolved against the manifest's folder."""
+
+    path: Path
+    name: str
+    model_path: Path
+    sha256: str
+    plant_name: str
+    ts: float
+    n_u: int
+    n_y: int
+    inputs: tuple[str, ...] | None
+    outputs: tuple[str, ...] | None
+    opset: int
+    input_name: str
+    output_name: str
+    dtype: str
+    features: FeatureSpec
+    action_kind: str
+    u_min: np.ndarray
+    u_max: np.ndarray
+    du_max: np.ndarray
+    normalisation: dict[str, Any]
+    training: dict[str, Any]
+    created: str | None = None
+    neuroctl_version: str | None = None
+    raw: dict[str, Any] = field(default_factory=dict, repr=False)
+
+    def error(self, key: str, value: Any, expected: str) -> ConfigError:
+        return ConfigError(self.path, key, value, expected)
+
+
+def manifest_path_for(path: str | Path) -> Path:
+    """``NAME.onnx`` -> ``NAME.manifest.json`` beside it; a manifest path is returned unchanged."""
+    p = Path(path)
+    if p.name.endswith(MANIFEST_SUFFIX) or p.suffix == ".json":
+        return p
+    return p.with_name(p.stem + MANIFEST_SUFFIX)
+
+
+def sha256_file(path: str | Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def load_manifest(path: str | Path) -> Manifest:
+    """Read and validate the manifest of ``path`` (an .onnx file or its .manifest.json).
+
+    Checks the manifest on its own; ``open_verified_session`` checks it against the ONNX file.
+    """
+    mpath = manifest_path_for(path)
+    try:
+        text = mpath.read_text()
+    except OSError as exc:
+        raise ConfigError(mpath, "<file>", str(mpath), f"a readable manifest file ({exc.strerror})") from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ConfigError(mpath, "<file>", f"line {exc.lineno}", f"valid JSON ({exc.msg})") from None
+    if not isinstance(data, dict):
+        raise ConfigError(mpath, "<top level>", data, "a JSON object")
+    return parse_manifest(data, mpath)
+
+
+def parse_manifest(data: dict[str, Any], path: str | Path) -> Manifest:
+    path = Path(path)
+    top = Section(data, path)
+    top.unknown_keys(TOP_KEYS)
+    fmt = top.get_str("format")
+    if fmt != MANIFEST_FORMAT:
+        raise top.error("format", fmt, f"exactly '{MANIFEST_FORMAT}'")
+    name = _nonempty_str(top, "name")
+    model_file = _nonempty_str(top, "model_file")
+    if Path(model_file).is_absolute():
+        raise top.error("model_file", model_file, "a file name relative to the manifest's folder")
+    sha = top.get_str("sha256")
+    if not _SHA256.match(sha):
+        raise top.error("sha256", sha, "64 lowercase hex digits (sha256 of the ONNX file)")
+
+    plant = top.section("plant")
+    plant.unknown_keys(PLANT_KEYS)
+    plant_name = _nonempty_str(plant, "name")
+    ts = plant.get_float("ts", positive=True)
+    n_u = plant.get_int("n_u", min=1)
+    n_y = plant.get_int("n_y", min=1)
+    inputs = _names(plant, "inputs", n_u)
+    outputs = _names(plant, "outputs", n_y)
+
+    onnx = top.section("onnx")
+    onnx.unknown_keys(ONNX_KEYS)
+    opset = onnx.get_int("opset", min=MIN_OPSET)
+    input_name = _nonempty_str(onnx, "input")
+    output_name = _nonempty_str(onnx, "output")
+    dtype = onnx.get_str("dtype", choices=("float32",))
+
+    feats = top.section("features")
+    feats.unknown_keys(FEATURE_KEYS)
+    signals = feats.raw("signals")
+    if (not isinstance(signals, list) or not signals or any(s not in SIGNALS for s in signals)
+            or len(set(signals)) != len(signals)):
+        raise feats.error("signals", signals, "a non-empty list of distinct signals from " + ", ".join(SIGNALS))
+    window = feats.get_int("window", min=1)
+    e_int_limit = None
+    if "e_int" in signals or feats.has("e_int_limit"):
+        e_int_limit = feats.get_float("e_int_limit", positive=True)
+    spec = FeatureSpec(tuple(signals), window, n_u, n_y, ts, e_int_limit)
+    width = feats.get_int("width", min=1)
+    if width != spec.width:
+        raise feats.error("width", width, f"{spec.width}, the sum of the signal widths (n_u={n_u}, n_y={n_y})")
+
+    action = top.section("action")
+    action.unknown_keys(("kind",))
+    action_kind = action.get_str("kind", choices=ACTION_KINDS)
+
+    bounds = top.section("bounds")
+    bounds.unknown_keys(BOUND_KEYS)
+    u_min = np.array(_vector(bounds, "u_min", n_u))
+    u_max = np.array(_vector(bounds, "u_max", n_u))
+    du_max = np.array(_vector(bounds, "du_max", n_u))
+    if np.any(u_min >= u_max):
+        raise bounds.error("u_min", u_min.tolist(), f"each u_min < u_max (u_max is {u_max.tolist()})")
+    if np.any(du_max <= 0):
+        raise bounds.error("du_max", du_max.tolist(), "positive largest moves per sample")
+
+    norm = top.section("normalisation")
+    norm.unknown_keys(("inside_model", "description"))
+    if norm.raw("inside_model") is not True:
+        raise norm.error("inside_model", norm.raw("inside_model"), "true (the runtime never scales anything)")
+    if norm.has("description"):
+        norm.get_str("description")
+    training = top.raw("training")
+    if not isinstance(training, dict):
+        raise top.error("training", training, "an object recording how the model was made")
+    created = top.get_str("created") if top.has("created") else None
+    version = top.get_str("neuroctl_version") if top.has("neuroctl_version") else None
+
+    return Manifest(
+        path=path, name=name, model_path=path.parent / model_file, sha256=sha, plant_name=plant_name,
+        ts=ts, n_u=n_u, n_y=n_y, inputs=inputs, outputs=outputs, opset=opset, input_name=input_name,
+        output_name=output_name, dtype=dtype, features=spec, action_kind=action_kind, u_min=u_min,
+        u_max=u_max, du_max=du_max, normalisation=dict(norm.data), training=training, created=created,
+        neuroctl_version=version, raw=data,
+    )
+
+
+def _nonempty_str(section: Section, key: str) -> str:
+    value = section.get_str(key)
+    if not value.strip():
+        raise section.error(key, value, "a non-empty string")
+    return value
+
+
+def _names(section: Section, key: str, n: int) -> tuple[str, ...] | None:
+    if not section.has(key):
+        return None
+    value = section.raw(key)
+    if not isinstance(value, list) or len(value) != n or not all(isinstance(v, str) for v in value):
+        raise section.error(key, value, f"a list of {n} signal names")
+    return tuple(value)
+
+
+def _vector(section: Section, key: str, n: int) -> list[float]:
+    # Section.get_vector broadcasts a bare number; the manifest says "lists of n_u numbers".
+    value = section.raw(key)
+    if not isinstance(value, list):
+        raise section.error(key, value, f"a list of {n} numbers")
+    return section.get_vector(key, n)
+
+
+# --- the ONNX file ---------------------------------------------------------------------------
+
+
+def verify_model_file(manifest: Manifest) -> bytes:
+    """The ONNX file's bytes, after checking it exists, has the manifest's sha256, opset and no external data."""
+    key = "model_file"
+    try:
+        blob = manifest.model_path.read_bytes()
+    except OSError as exc:
+        raise manifest.error(key, manifest.model_path.name,
+                             f"an ONNX file beside the manifest ({manifest.model_path}: {exc.strerror})") from None
+    digest = hashlib.sha256(blob).hexdigest()
+    if digest != manifest.sha256:
+        raise manifest.error("sha256", manifest.sha256,
+                             f"the sha256 of {manifest.model_path.name}, which is {digest} "
+                             "(the model file was changed or replaced; re-export it or fix the manifest)")
+    try:
+        opsets, external = _scan_onnx(blob)
+    except ValueError as exc:
+        raise manifest.error(key, manifest.model_path.name, f"an ONNX model file ({exc})") from None
+    graph_opset = opsets.get("", opsets.get("ai.onnx"))
+    if graph_opset != manifest.opset:
+        raise manifest.error("onnx.opset", manifest.opset, f"the graph's opset, which is {graph_opset}")
+    if external:
+        raise manifest.error(key, manifest.model_path.name,
+                             "a self-contained graph; it stores tensors as external data: " + ", ".join(external[:5]))
+    return blob
+
+
+def open_verified_session(manifest: Manifest, *, intra_op_threads: int = 1) -> onnxruntime.InferenceSession:
+    """An onnxruntime session on the verified file whose inputs/outputs match the manifest.
+
+    One intra-op thread: the graphs are tiny, so threads cost more in wake-ups than they save, and
+    an edge device runs other work beside us.
+    """
+    import onnxruntime as ort
+
+    blob = verify_model_file(manifest)
+    opts = ort.SessionOptions()
+    opts.intra_op_num_threads = intra_op_threads
+    opts.inter_op_num_threads = 1
+    opts.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+    opts.log_severity_level = 3  # warnings about unused initialisers are not the operator's business
+    try:
+        # From the bytes we hashed, so the graph run is the graph verified (no re-read race).
+        sess = ort.InferenceSession(blob, opts, providers=["CPUExecutionProvider"])
+    except Exception as exc:  # noqa: BLE001 - onnxruntime raises several unrelated types
+        raise manifest.error("model_file", manifest.model_path.name,
+                             f"a graph onnxruntime can load ({type(exc).__name__}: {str(exc)[:200]})") from None
+    check_session_io(manifest, sess)
+    return sess
+
+
+def check_session_io(manifest: Manifest, sess: onnxruntime.InferenceSession) -> None:
+    """Names, element type and shapes of the graph against the manifest, then one trial inference."""
+    fs = manifest.features
+    ins, outs = sess.get_inputs(), sess.get_outputs()
+    if len(ins) != 1 or ins[0].name != manifest.input_name:
+        raise manifest.error("onnx.input", manifest.input_name,
+                             f"the graph's only input; the graph has inputs {[i.name for i in ins]}")
+    if len(outs) != 1 or outs[0].name != manifest.output_name:
+        raise manifest.error("onnx.output", manifest.output_name,
+                             f"the graph's only output; the graph has outputs {[o.name for o in outs]}")
+    for arg, key in ((ins[0], "onnx.input"), (outs[0], "onnx.output")):
+        if arg.type != "tensor(float)":
+            raise manifest.error("onnx.dtype", manifest.dtype,
+                                 f"the element type of {key} '{arg.name}', which is {arg.type}")
+    _check_shape(manifest, "features.window/width", ins[0].shape, [fs.window, fs.width], "input")
+    _check_shape(manifest, "plant.n_u", outs[0].shape, [manifest.n_u], "output")
+    # Symbolic dimensions (allowed) are only settled by running the graph once.
+    x = np.zeros((1, fs.window, fs.width), np.float32)
+    try:
+        got = sess.run([manifest.output_name], {manifest.input_name: x})[0]
+    except Exception as exc:  # noqa: BLE001
+        raise manifest.error("features", manifest.raw.get("features"),
+                             f"a window the graph accepts ({type(exc).__name__}: {str(exc)[:200]})") from None
+    if got.dtype != np.float32 or got.shape != (1, manifest.n_u):
+        raise manifest.error("plant.n_u", manifest.n_u,
+                             f"an output of shape [1, {manifest.n_u}] float32 for batch 1; "
+                             f"got {list(got.shape)} {got.dtype}")
+
+
+def _check_shape(manifest: Manifest, key: str, shape: list, want: list[int], which: str) -> None:
+    if len(shape) != len(want) + 1:
+        raise manifest.error(key, want, f"the graph's {which} shape [batch, {', '.join(map(str, want))}]; "
+                                        f"the graph has {shape}")
+    batch = shape[0]
+    if isinstance(batch, int) and batch not in (1, -1):
+        raise manifest.error(key, want, f"a batch dimension of 1 or dynamic in the graph's {which}; got {shape}")
+    for dim, w in zip(shape[1:], want):
+        if isinstance(dim, int) and dim >= 0 and dim != w:
+            raise manifest.error(key, want, f"the graph's {which} shape [batch, {', '.join(map(str, want))}]; "
+                                            f"the graph has {shape}")
+
+
+def _varint(buf: memoryview, i: int) -> tuple[int, int]:
+    shift = result = 0
+    while True:
+        if i >= len(buf):
+            raise ValueError("truncated protobuf")
+        b = buf[i]
+        i += 1
+        result |= (b & 0x7F) << shift
+        if not b & 0x80:
+            return result, i
+        shift += 7
+        if shift > 63:
+            raise ValueError("bad varint")
+
+
+def _fields(buf: memoryview):
+    """(field number, wire type, value) of one protobuf message; length-delimited values as memoryview."""
+    i = 0
+    while i < len(buf):
+        key, i = _varint(buf, i)
+        num, wire = key >> 3, key & 7
+        if wire == 0:
+            value, i = _varint(buf, i)
+        elif wire == 1:
+            value, i = buf[i:i + 8], i + 8
+        elif wire == 2:
+            n, i = _varint(buf, i)
+            if i + n > len(buf):
+                raise ValueError("truncated protobuf")
+            value, i = buf[i:i + n], i + n
+        elif wire == 5:
+            value, i = buf[i:i + 4], i + 4
+        else:
+            raise ValueError(f"unsupported protobuf wire type {wire}")
+        yield num, wire, value
+
+
+# onnx.proto field numbers: ModelProto.graph = 7, .opset_import = 8; OperatorSetIdProto.domain = 1,
+# .version = 2; GraphProto.initializer = 5, .node = 1; NodeProto.attribute = 5; AttributeProto.t = 5;
+# TensorProto.name = 8, .data_location = 14 (1 = EXTERNAL).
+def _scan_onnx(blob: bytes) -> tuple[dict[str, int], list[str]]:
+    """Opsets by domain and the names of tensors stored as external data."""
+    opsets: dict[str, int] = {}
+    external: list[str] = []
+    graph = None
+    for num, wire, value in _fields(memoryview(blob)):
+        if num == 8 and wire == 2:
+            domain, version = "", None
+            for n2, w2, v2 in _fields(value):
+                if n2 == 1 and w2 == 2:
+                    domain = bytes(v2).decode("utf-8", "replace")
+                elif n2 == 2 and w2 == 0:
+                    version = v2
+            if version is not None:
+                opsets[domain] = version
+        elif num == 7 and wire == 2:
+            graph = value
+    if graph is None or not opsets:
+        raise ValueError("no graph or no opset_import found")
+
+    def tensor(v: memoryview) -> None:
+        name, location = "?", 0
+        for n, w, x in _fields(v):
+            if n == 8 and w == 2:
+                name = bytes(x).decode("utf-8", "replace")
+            elif n == 14 and w == 0:
+                location = x
+        if location == 1:
+            external.append(name)
+
+    for num, wire, value in _fields(graph):
+        if num == 5 and wire == 2:
+            tensor(value)
+        elif num == 1 and wire == 2:  # Constant nodes carry tensors in attributes
+            for n2, w2, v2 in _fields(value):
+                if n2 == 5 and w2 == 2:
+                    for n3, w3, v3 in _fields(v2):
+                        if n3 == 5 and w3 == 2:
+                            tensor(v3)
+    return opsets, external
+
+
+# --- the plant -------------------------------------------------------------------------------
+
+
+def check_against_plant(manifest: Manifest, plant: PlantSpec) -> None:
+    """Refuse a model made for another plant: name, sample time, sizes, and bounds inside the plant's."""
+    where = f"the plant '{plant.name}' ({plant.source or 'plant description'})"
+    if manifest.plant_name != plant.name:
+        raise manifest.error("plant.name", manifest.plant_name, f"'{plant.name}', {where}")
+    if not _close(manifest.ts, plant.ts):
+        raise manifest.error("plant.ts", manifest.ts, f"{plant.ts}, the sample time of {where}")
+    if manifest.n_u != plant.n_u:
+        raise manifest.error("plant.n_u", manifest.n_u, f"{plant.n_u}, the number of inputs of {where}")
+    if manifest.n_y != plant.n_y:
+        raise manifest.error("plant.n_y", manifest.n_y, f"{plant.n_y}, the number of outputs of {where}")
+    # The manifest's bounds are hard limits the runtime enforces; beyond the actuator's range they
+    # would promise moves the plant cannot make.
+    tol = _TOL * (1.0 + np.abs(plant.u_max - plant.u_min))
+    checks = (("u_min", manifest.u_min < plant.u_min - tol, ">=", plant.u_min, "input bounds"),
+              ("u_max", manifest.u_max > plant.u_max + tol, "<=", plant.u_max, "input bounds"),
+              ("du_max", manifest.du_max > plant.du_max + tol, "<=", plant.du_max, "rate limit"))
+    for key, bad, op, limit, what in checks:
+        if np.any(bad):
+            value = getattr(manifest, key).tolist()
+            raise manifest.error(f"bounds.{key}", value, f"{op} {limit.tolist()}, the {what} of {where}")
+
+
+def _close(a: float, b: float) -> bool:
+    return abs(a - b) <= _TOL * max(1.0, abs(a), abs(b))
