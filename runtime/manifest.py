@@ -134,7 +134,7 @@ def parse_manifest(data: dict[str, Any], path: str | Path) -> Manifest:
     if not _SHA256.match(sha):
         raise top.error("sha256", sha, "64 lowercase hex digits (sha256 of the ONNX file)")
 
-    plant = top.section("plant")
+    plant = _section(top, "plant")
     plant.unknown_keys(PLANT_KEYS)
     plant_name = _nonempty_str(plant, "name")
     ts = plant.get_float("ts", positive=True)
@@ -143,14 +143,14 @@ def parse_manifest(data: dict[str, Any], path: str | Path) -> Manifest:
     inputs = _names(plant, "inputs", n_u)
     outputs = _names(plant, "outputs", n_y)
 
-    onnx = top.section("onnx")
+    onnx = _section(top, "onnx")
     onnx.unknown_keys(ONNX_KEYS)
     opset = onnx.get_int("opset", min=MIN_OPSET)
     input_name = _nonempty_str(onnx, "input")
     output_name = _nonempty_str(onnx, "output")
     dtype = onnx.get_str("dtype", choices=("float32",))
 
-    feats = top.section("features")
+    feats = _section(top, "features")
     feats.unknown_keys(FEATURE_KEYS)
     signals = feats.raw("signals")
     if (not isinstance(signals, list) or not signals or any(s not in SIGNALS for s in signals)
@@ -165,11 +165,11 @@ def parse_manifest(data: dict[str, Any], path: str | Path) -> Manifest:
     if width != spec.width:
         raise feats.error("width", width, f"{spec.width}, the sum of the signal widths (n_u={n_u}, n_y={n_y})")
 
-    action = top.section("action")
+    action = _section(top, "action")
     action.unknown_keys(("kind",))
     action_kind = action.get_str("kind", choices=ACTION_KINDS)
 
-    bounds = top.section("bounds")
+    bounds = _section(top, "bounds")
     bounds.unknown_keys(BOUND_KEYS)
     u_min = np.array(_vector(bounds, "u_min", n_u))
     u_max = np.array(_vector(bounds, "u_max", n_u))
@@ -179,7 +179,7 @@ def parse_manifest(data: dict[str, Any], path: str | Path) -> Manifest:
     if np.any(du_max <= 0):
         raise bounds.error("du_max", du_max.tolist(), "positive largest moves per sample")
 
-    norm = top.section("normalisation")
+    norm = _section(top, "normalisation")
     norm.unknown_keys(("inside_model", "description"))
     if norm.raw("inside_model") is not True:
         raise norm.error("inside_model", norm.raw("inside_model"), "true (the runtime never scales anything)")
@@ -198,6 +198,12 @@ def parse_manifest(data: dict[str, Any], path: str | Path) -> Manifest:
         u_max=u_max, du_max=du_max, normalisation=dict(norm.data), training=training, created=created,
         neuroctl_version=version, raw=data,
     )
+
+
+def _section(top: Section, key: str) -> Section:
+    # Section.section() treats a missing mapping as empty; in a manifest every section is required.
+    top.raw(key)
+    return top.section(key)
 
 
 def _nonempty_str(section: Section, key: str) -> str:
