@@ -1,0 +1,79 @@
+"""neuroctl train imitation: learn the MPC teacher's policy from 'neuroctl mpc-data' sets."""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+
+HELP = "imitate the MPC teacher with an LSTMSNN, NN-only or LSTM-only policy (ADCHEM 2018)"
+DESCRIPTION = """\
+Fit a policy to closed-loop MPC data (made by 'neuroctl mpc-data') and export it to ONNX with its
+manifest (docs/manifest.md), a loss-curve PNG beside it.
+
+architectures (docs/imitation.md):
+  lstmsnn  LSTM branch over the last 5 samples + NN branch on the present error, combined by a
+           learned linear layer; predicts the input change du (integral action) from features that
+           do not depend on absolute levels, so it extrapolates beyond the training set points
+  nn       the paper's memory-less NN-only baseline: [u[k-1], y[k], y_sp[k]] -> u[k]
+  lstm     the paper's LSTM-only baseline: 2-layer LSTM over 5 samples of [u, y, y_sp] -> u[k]
+
+The last 10 % of every data set is held out for validation; training stops early when the
+validation loss stops improving, and the best epoch is exported.  One CPU thread by default
+(faster than two for these small networks), CUDA with --device cuda or auto on a GPU machine.
+
+example:
+  neuroctl mpc-data --plant paper_machine --profile jump --samples 100000 --seed 1 --out data/pm_jump.npz
+  neuroctl train imitation --arch lstmsnn --plant paper_machine --data data/pm_*.npz \\
+      --out exported_models/paper_machine_lstmsnn.onnx
+"""
+
+ARCH_CHOICES = ("lstmsnn", "nn", "lstm")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--arch", required=True, choices=ARCH_CHOICES, help="policy architecture")
+    p.add_argument("--plant", required=True, help="plant name or YAML path; the data sets must be for it")
+    p.add_argument("--data", required=True, nargs="+", metavar="FILE.npz", help="one or more mpc-data sets")
+    p.add_argument("--out", required=True, metavar="MODEL.onnx", help="ONNX file to write (manifest beside it)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--epochs", type=int, default=None, help="most epochs (default from the hyperparameters)")
+    p.add_argument("--window", type=int, default=None,
+                   help="samples per input window (default: 5 for lstmsnn and lstm, 1 for nn)")
+    p.add_argument("--batch-size", type=int, default=None, help="minibatch size (default 512)")
+    p.add_argument("--lr", type=float, default=None, help="learning rate (default from the hyperparameters)")
+    p.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"),
+                   help="auto: CUDA if available, else CPU (default)")
+
+
+def command_line(args: argparse.Namespace) -> str:
+    """The exact command, rebuilt from the parsed arguments (so it is the same however it was started)."""
+    parts = ["neuroctl", "train", "imitation", "--arch", args.arch, "--plant", args.plant, "--data", *args.data,
+             "--out", args.out, "--seed", str(args.seed)]
+    for flag, value in (("--epochs", args.epochs), ("--window", args.window), ("--batch-size", args.batch_size),
+                        ("--lr", args.lr)):
+        if value is not None:
+            parts += [flag, str(value)]
+    parts += ["--device", args.device]
+    return shlex.join(parts)
+
+
+def main(args: argparse.Namespace) -> int:
+    from runtime.yamlconf import UserError
+
+    for flag, value in (("--epochs", args.epochs), ("--window", args.window), ("--batch-size", args.batch_size)):
+        if value is not None and value < 1:
+            raise UserError(f"{flag} must be >= 1, got {value}")
+    if args.lr is not None and not args.lr > 0:
+        raise UserError(f"--lr must be > 0, got {args.lr}")
+    if not args.out.endswith(".onnx"):
+        raise UserError(f"--out must name an .onnx file, got {args.out!r}")
+
+    from trainer.imitation.train import Hyperparameters, train_imitation
+
+    hp = Hyperparameters.for_arch(args.arch, seed=args.seed, window=args.window, epochs=args.epochs,
+                                  batch_size=args.batch_size, lr=args.lr)
+    res = train_imitation(args.arch, args.plant, args.data, args.out, hp, args.device, command_line(args))
+    rmse = ", ".join(f"{v:.4g}" for v in res["validation_rmse_action_units"])
+    print(f"wrote {args.out} and {res['manifest']} in {res['duration_s']:.1f} s "
+          f"(best epoch {res['best_epoch']} of {res['epochs_run']}, validation RMSE {rmse})")
+    return 0

@@ -1,0 +1,333 @@
+"""Imitation of the MPC teacher: fit an LSTMSNN / NN / LSTM policy to ``neuroctl mpc-data`` sets.
+
+Reads top to bottom: hyperparameters, data loading and checks, windows (made with
+``runtime.features.windows_from_log``, the same code the runtime's ``History`` mirrors, so the
+model is fed at run time exactly what it was trained on), the training loop with a validation
+split and early stopping, the loss-curve plot, and the export through
+``trainer.export.export_policy`` (ONNX + manifest, torch/onnxruntime parity checked).
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import time
+import zipfile
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from types import ModuleType
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from runtime.features import FeatureSpec, windows_from_log
+from runtime.yamlconf import UserError
+from sim_bridge.plant_spec import PlantSpec, load_plant_spec
+from trainer.export import ExportRecord, export_policy, sha256_file
+from trainer.imitation import lstm as lstm_arch
+from trainer.imitation import lstmsnn as lstmsnn_arch
+from trainer.imitation import nn as nn_arch
+
+ARCHS: dict[str, ModuleType] = {"lstmsnn": lstmsnn_arch, "nn": nn_arch, "lstm": lstm_arch}
+
+
+@dataclass
+class Hyperparameters:
+    """Every training knob in one place; the manifest records the instance that was used."""
+
+    epochs: int = 12
+    batch_size: int = 512          # the secondary code's batch size
+    lr: float = 2e-3               # Adam; the paper gives no optimiser (secondary code: RMSprop)
+    lr_final_factor: float = 0.1   # cosine decay to lr * this over the epochs
+    weight_decay: float = 0.0
+    grad_clip: float = 1.0
+    val_fraction: float = 0.1      # the last 10 % of every data set (contiguous: no leakage of
+                                   # neighbouring, nearly identical windows into validation)
+    patience: int = 3              # epochs without a validation improvement before stopping
+    min_rel_improvement: float = 1e-3
+    seed: int = 0
+    window: int = 5
+    # "none": plain MSE (the paper's).  "action2": sample k weighs 1 + (a[k] / rms(a))^2, which
+    # puts the loss where the teacher acts (set-point changes) rather than on its reaction to
+    # measurement noise at rest; see docs/imitation.md, "Loss weighting", for why and its effect.
+    sample_weighting: str = "none"
+    linear_path_lr_scale: float = 0.1  # LSTMSNN only: learning rate of the ridge-initialised block
+
+    @classmethod
+    def for_arch(cls, arch: str, **overrides) -> Hyperparameters:
+        """The defaults of one architecture: the baselines train as the paper's, plain MSE."""
+        base = {"lstmsnn": {"window": 5, "sample_weighting": "action2"},
+                "nn": {"window": 1}, "lstm": {"window": 5}}[arch]
+        return cls(**{**base, **{k: v for k, v in overrides.items() if v is not None}})
+
+
+@dataclass
+class Run:
+    """One data set: a closed-loop MPC trajectory."""
+
+    file: str
+    sha256: str
+    u: np.ndarray
+    y: np.ndarray
+    y_sp: np.ndarray
+    u_init: np.ndarray
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def samples(self) -> int:
+        return int(self.u.shape[0])
+
+
+# -- data ---------------------------------------------------------------------------------------
+def _read_dataset(path: Path, plant: PlantSpec) -> Run:
+    """Read one ``neuroctl mpc-data`` file; every way it can be unusable becomes a UserError."""
+    if not path.is_file():
+        raise UserError(f"data set {path}: no such file")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            missing = [k for k in ("u", "y", "y_sp", "u_init", "meta") if k not in z.files]
+            if missing:
+                raise UserError(f"data set {path}: not a 'neuroctl mpc-data' file (missing arrays {missing})")
+            arrays = {k: np.asarray(z[k]) for k in ("u", "y", "y_sp", "u_init")}
+            meta_raw = z["meta"]
+    except UserError:
+        raise
+    except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError) as exc:
+        raise UserError(f"data set {path}: unreadable or truncated .npz file ({type(exc).__name__}: {exc})") from None
+    try:
+        meta = json.loads(str(meta_raw.item() if meta_raw.ndim == 0 else meta_raw))
+        if not isinstance(meta, dict):
+            raise ValueError("not an object")
+    except ValueError as exc:
+        raise UserError(f"data set {path}: its 'meta' entry is not a JSON object ({exc})") from None
+
+    data_plant = meta.get("plant")
+    if isinstance(data_plant, dict):
+        data_plant = data_plant.get("name")
+    if data_plant != plant.name:
+        raise UserError(f"data set {path} was made for plant {data_plant!r}, not {plant.name!r}; "
+                        f"make one with: neuroctl mpc-data --plant {plant.name} ...")
+    # (T,) is accepted for a SISO plant as well as (T, n).
+    u, y, y_sp = (a.reshape(len(a), -1).astype(float) if a.ndim in (1, 2) else a
+                  for a in (arrays["u"], arrays["y"], arrays["y_sp"]))
+    u_init = arrays["u_init"].reshape(-1).astype(float)
+    if (u.ndim != 2 or y.ndim != 2 or y_sp.ndim != 2 or u.shape[1] != plant.n_u or y.shape[1] != plant.n_y
+            or y_sp.shape != y.shape or u.shape[0] != y.shape[0] or u_init.shape != (plant.n_u,)):
+        raise UserError(f"data set {path}: array shapes u{arrays['u'].shape} y{arrays['y'].shape} "
+                        f"y_sp{arrays['y_sp'].shape} u_init{arrays['u_init'].shape} do not fit plant "
+                        f"{plant.name} (n_u={plant.n_u}, n_y={plant.n_y})")
+    if not all(np.all(np.isfinite(a)) for a in (u, y, y_sp, u_init)):
+        raise UserError(f"data set {path}: contains NaN or infinite values")
+    return Run(str(path), sha256_file(path), u, y, y_sp, u_init, meta)
+
+
+def load_runs(paths: list[str], plant: PlantSpec, window: int, val_fraction: float) -> list[Run]:
+    runs = [_read_dataset(Path(p), plant) for p in paths]
+    for r in runs:
+        # The validation tail and the training head must each hold at least one full window.
+        need = max(window, int(np.ceil(window / val_fraction)))
+        if r.samples < window:
+            raise UserError(f"data set {r.file} has {r.samples} samples, fewer than the window of {window}")
+        if r.samples < need:
+            raise UserError(f"data set {r.file} has {r.samples} samples: too few for a window of {window} "
+                            f"and a {val_fraction:.0%} validation split (need at least {need})")
+    return runs
+
+
+def windows_and_actions(spec: FeatureSpec, run: Run, action_kind: str) -> tuple[np.ndarray, np.ndarray]:
+    """Model inputs (T, window, width) and targets (T, n_u): u[k], or du[k] = u[k] - u[k-1]."""
+    x = windows_from_log(spec, run.u, run.y, run.y_sp, run.u_init)
+    if action_kind == "absolute":
+        return x, run.u
+    u_prev = np.vstack([run.u_init[None, :], run.u[:-1]])
+    return x, run.u - u_prev
+
+
+def sample_weights(actions: np.ndarray, scheme: str, rms: np.ndarray | None = None) -> np.ndarray:
+    """Per-sample loss weights, mean about 1 on the training set (``rms`` from the training set)."""
+    if scheme == "none":
+        return np.ones(len(actions))
+    if scheme == "action2":
+        rms = np.sqrt(np.mean(actions**2, axis=0)) + 1e-9 if rms is None else rms
+        return 1.0 + np.sum((actions / rms) ** 2, axis=1) / actions.shape[1]
+    raise ValueError(f"unknown sample_weighting {scheme!r}")
+
+
+def split(runs: list[Run], spec: FeatureSpec, action_kind: str, val_fraction: float):
+    xs_t, ys_t, xs_v, ys_v = [], [], [], []
+    for r in runs:
+        x, a = windows_and_actions(spec, r, action_kind)
+        cut = r.samples - int(round(r.samples * val_fraction))
+        xs_t.append(x[:cut])
+        ys_t.append(a[:cut])
+        xs_v.append(x[cut:])
+        ys_v.append(a[cut:])
+    return (np.concatenate(xs_t), np.concatenate(ys_t), np.concatenate(xs_v), np.concatenate(ys_v))
+
+
+# -- training -----------------------------------------------------------------------------------
+def pick_device(name: str) -> torch.device:
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if name == "cuda" and not torch.cuda.is_available():
+        raise UserError("--device cuda: this machine has no CUDA device (use --device auto or cpu)")
+    return torch.device(name)
+
+
+@torch.no_grad()
+def _eval_loss(policy, x: torch.Tensor, t: torch.Tensor, w: torch.Tensor, batch: int = 8192) -> float:
+    policy.eval()
+    total = 0.0
+    for i in range(0, len(x), batch):
+        err = (policy.forward_normalised(x[i:i + batch]) - t[i:i + batch]) ** 2
+        total += float(torch.sum(w[i:i + batch, None] * err))
+    return total / float(torch.sum(w)) / t.shape[1]
+
+
+def fit(policy: torch.nn.Module, x_t: np.ndarray, a_t: np.ndarray, x_v: np.ndarray, a_v: np.ndarray,
+        hp: Hyperparameters, device: torch.device, w_t: np.ndarray, w_v: np.ndarray, desc: str = "train") -> dict:
+    """Adam on (weighted) MSE in normalised action units, early-stopped on the validation loss; keeps the best."""
+    policy.to(device)
+    xt = torch.as_tensor(x_t, dtype=torch.float32, device=device)
+    xv = torch.as_tensor(x_v, dtype=torch.float32, device=device)
+    tt = policy.normalised_action(torch.as_tensor(a_t, dtype=torch.float32, device=device))
+    tv = policy.normalised_action(torch.as_tensor(a_v, dtype=torch.float32, device=device))
+    wt = torch.as_tensor(w_t / np.mean(w_t), dtype=torch.float32, device=device)
+    wv = torch.as_tensor(w_v, dtype=torch.float32, device=device)
+    lin = getattr(policy, "linear_path", None)
+    if lin is not None:
+        lin_ids = {id(p) for p in lin.parameters()}
+        groups = [{"params": [p for p in policy.parameters() if id(p) not in lin_ids], "lr": hp.lr},
+                  {"params": list(lin.parameters()), "lr": hp.lr * hp.linear_path_lr_scale}]
+    else:
+        groups = [{"params": list(policy.parameters()), "lr": hp.lr}]
+    opt = torch.optim.Adam(groups, lr=hp.lr, weight_decay=hp.weight_decay)
+    n_batches = int(np.ceil(len(xt) / hp.batch_size))
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(1, hp.epochs * n_batches),
+                                                       eta_min=hp.lr * hp.lr_final_factor)
+    gen = torch.Generator(device="cpu").manual_seed(hp.seed)
+    history = {"epoch": [0], "train": [_eval_loss(policy, xt, tt, wt)], "val": [_eval_loss(policy, xv, tv, wv)]}
+    best_val, best_state, best_epoch, stale = history["val"][0], copy.deepcopy(policy.state_dict()), 0, 0
+    bar = tqdm(range(1, hp.epochs + 1), desc=desc, unit="epoch", dynamic_ncols=True)
+    for epoch in bar:
+        policy.train()
+        perm = torch.randperm(len(xt), generator=gen).to(device)
+        run_loss = 0.0
+        for b in range(n_batches):
+            idx = perm[b * hp.batch_size:(b + 1) * hp.batch_size]
+            loss = torch.mean(wt[idx, None] * (policy.forward_normalised(xt[idx]) - tt[idx]) ** 2)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(policy.parameters(), hp.grad_clip)
+            opt.step()
+            sched.step()
+            run_loss += loss.item()
+        val = _eval_loss(policy, xv, tv, wv)
+        history["epoch"].append(epoch)
+        history["train"].append(run_loss / n_batches)
+        history["val"].append(val)
+        bar.set_postfix(train=f"{run_loss / n_batches:.3g}", val=f"{val:.3g}", best=f"{min(best_val, val):.3g}")
+        if val < best_val * (1 - hp.min_rel_improvement):
+            best_val, best_state, best_epoch, stale = val, copy.deepcopy(policy.state_dict()), epoch, 0
+        else:
+            stale += 1
+            if stale >= hp.patience:
+                break
+    bar.close()
+    policy.load_state_dict(best_state)
+    return {"history": history, "best_epoch": best_epoch, "epochs_run": history["epoch"][-1],
+            "best_val_loss": best_val}
+
+
+def plot_losses(history: dict, path: Path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 3.6))
+    ax.semilogy(history["epoch"], history["train"], "o-", ms=3, label="training (mean over the epoch)")
+    ax.semilogy(history["epoch"], history["val"], "s-", ms=3, label="validation (end of epoch)")
+    ax.set_xlabel("epoch (0: before training)")
+    ax.set_ylabel("MSE, normalised action units")
+    ax.set_title(title, fontsize=10)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def loss_plot_path(out: Path) -> Path:
+    return out.with_name(out.stem + ".loss.png")
+
+
+def train_imitation(arch: str, plant_name: str, data: list[str], out: str, hp: Hyperparameters,
+                    device_name: str = "auto", command: str = "") -> dict:
+    """The whole job: returns the manifest's training metrics."""
+    torch.set_num_threads(1)  # 2 threads were 10-150x slower for these small batches (methods.md)
+    t0 = time.perf_counter()
+    torch.manual_seed(hp.seed)
+    np.random.seed(hp.seed)
+    device = pick_device(device_name)
+    mod = ARCHS[arch]
+    plant = load_plant_spec(plant_name)
+    window = hp.window
+    if window < 1:
+        raise UserError(f"--window must be >= 1, got {window}")
+    if arch == "lstmsnn" and window < 2:
+        raise UserError("--window must be >= 2 for lstmsnn (its features are differences along the window)")
+    spec = FeatureSpec(signals=mod.SIGNALS, window=window, n_u=plant.n_u, n_y=plant.n_y, ts=plant.ts)
+    runs = load_runs(data, plant, window, hp.val_fraction)
+    x_t, a_t, x_v, a_v = split(runs, spec, mod.ACTION_KIND, hp.val_fraction)
+
+    policy = mod.build(plant.n_u, plant.n_y, window)
+    policy.fit_normalisation(x_t, a_t)
+    rms = np.sqrt(np.mean(a_t**2, axis=0)) + 1e-9
+    w_t = sample_weights(a_t, hp.sample_weighting, rms)
+    w_v = sample_weights(a_v, hp.sample_weighting, rms)
+    extra = {}
+    if hasattr(policy, "init_linear_path"):
+        extra["linear_path_r2"] = policy.init_linear_path(x_t, a_t, w_t)
+    result = fit(policy, x_t, a_t, x_v, a_v, hp, device, w_t, w_v, desc=f"{arch} {plant.name}")
+    policy.to("cpu")
+
+    with torch.no_grad():
+        pred = policy(torch.as_tensor(x_v, dtype=torch.float32)).numpy()
+    val_mse = np.mean((pred - a_v) ** 2, axis=0)
+    duration = time.perf_counter() - t0
+    metrics = {
+        "validation_mse_action_units": val_mse.tolist(),  # u^2 for absolute, du^2 for increment
+        "validation_rmse_action_units": np.sqrt(val_mse).tolist(),
+        "validation_loss_normalised": result["best_val_loss"],
+        "best_epoch": result["best_epoch"],
+        "epochs_run": result["epochs_run"],
+        "train_windows": int(len(x_t)),
+        "validation_windows": int(len(x_v)),
+        "loss_history": {k: [round(float(v), 8) for v in vals] for k, vals in result["history"].items()},
+        **extra,
+    }
+    out_path = Path(out)
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    plot_losses(result["history"], loss_plot_path(out_path),
+                f"{arch} on {plant.name}: {len(x_t)} training windows, best epoch {result['best_epoch']}")
+    record = ExportRecord(
+        algorithm="imitation", command=command, seed=hp.seed, duration_s=round(duration, 2),
+        device=str(device), arch=arch,
+        datasets=[{"file": r.file, "sha256": r.sha256, "samples": r.samples,
+                   **({"profile": r.meta["profile"]} if "profile" in r.meta else {})} for r in runs],
+        hyperparameters={**asdict(hp), "optimizer": "Adam", "loss": "MSE on normalised actions",
+                         "action_target": "u[k]" if mod.ACTION_KIND == "absolute" else "u[k] - u[k-1]"},
+        metrics=metrics,
+    )
+    rng = np.random.default_rng(hp.seed)
+    parity = x_v[rng.integers(0, len(x_v), min(512, len(x_v)))]
+    mpath = export_policy(policy, out_path, plant=plant, features=spec, action_kind=mod.ACTION_KIND,
+                          record=record, normalisation=policy.describe_normalisation(), parity_samples=parity)
+    # The export and its parity check are part of what a user waits for: record the full time.
+    manifest = json.loads(mpath.read_text())
+    manifest["training"]["duration_s"] = round(time.perf_counter() - t0, 2)
+    manifest["training"]["duration_note"] = "wall time of the whole command: loading, fitting, export and parity check"
+    mpath.write_text(json.dumps(manifest, indent=2) + "\n")
+    return {"manifest": str(mpath), "duration_s": manifest["training"]["duration_s"], **metrics}
