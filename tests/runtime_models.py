@@ -81,3 +81,31 @@ def incremental(gain: float = 0.5) -> Path:
 def nan_above(threshold: float = 50.0) -> Path:
     """u = 0.1 * y_sp + 1, NaN when the measurement y exceeds ``threshold``."""
     return model(f"nan{threshold:g}", weights=((0.0, 0.0, 0.1),), bias=(1.0,), nan_col=1, nan_above=threshold)
+
+
+def deploy_data(model: Path, **sections) -> dict:
+    """A valid deploy file's content for ``model`` (siso, lockstep); keyword args replace whole sections."""
+    data = {
+        "model": str(model),
+        "plant": "siso",
+        "transport": {"kind": "memory"},
+        "setpoint": {"min": [0.0], "max": [10.0]},
+        "fallback": {"mode": "hold", "stale_timeout_s": 5.0},
+        "timing": {"mode": "lockstep", "ts": 1.0, "time_scale": 0.01},
+        "initial_u": [0.0],
+        "status": {"period_s": 0},
+    }
+    for key, value in sections.items():
+        if value is None:
+            data.pop(key, None)
+        else:
+            data[key] = value
+    return data
+
+
+def write_deploy(folder: Path, model: Path, **sections) -> Path:
+    import yaml
+
+    path = folder / "deploy.yaml"
+    path.write_text(yaml.safe_dump(deploy_data(model, **sections), sort_keys=False))
+    return path

@@ -1,0 +1,277 @@
+"""The deploy file (``neuroctl run --config deploy.yaml``): what runs on an edge device, validated.
+
+Reference: docs/deploy.md; commented examples: examples/deploy_siso_*.yaml.  In short:
+
+    model: siso_ddpg.onnx          # the ONNX file; its manifest lies beside it
+    plant: siso                    # optional: checks the manifest against this plant description
+    transport: {...}               # handed to runtime.transport.config.transport_from_config
+    bounds: {u_min, u_max, du_max} # optional, each only tighter than the manifest's
+    setpoint: {min, max, max_rate, initial}
+    fallback: {mode: hold|safe, safe_u, stale_timeout_s}
+    timing: {mode: periodic|lockstep, ts, time_scale, max_steps}
+    initial_u: [...]               # the input applied when the controller starts
+    status: {period_s}
+
+Times are process seconds (the plant's clock): the loop waits ``time_scale`` wall seconds per
+process second, so ``time_scale: 0.001`` runs a 1 s plant at 1 ms per sample in a test.
+
+``load_deploy`` checks everything before anything starts: every key (unknown keys are refused),
+the model's manifest, its sha256 and ONNX graph, the plant, and the sample time in all three
+places.  Every error is a ``ConfigError`` naming the file, the key, the value and what was
+expected.  Relative paths are relative to the deploy file's folder.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from runtime.controller import FALLBACK_MODES, FallbackPolicy, Limits
+from runtime.manifest import Manifest, check_against_plant, load_manifest, manifest_path_for, open_verified_session
+from runtime.yamlconf import _MISSING, Section, load_yaml
+
+if TYPE_CHECKING:
+    from runtime.transport.base import Transport
+    from sim_bridge.plant_spec import PlantSpec
+
+TOP_KEYS = ("model", "plant", "transport", "bounds", "setpoint", "fallback", "timing", "initial_u", "status")
+TIMING_MODES = ("periodic", "lockstep")
+_TS_TOL = 1e-9
+STALE_SAMPLES = 3  # default stale timeout: three samples without a measurement
+
+
+@dataclass(frozen=True)
+class SetpointLimits:
+    """Accepted set points: each output in [y_min, y_max]; the set point in force moves towards the
+    latest accepted one at most ``max_rate`` units per process second (inf: steps at once)."""
+
+    y_min: np.ndarray
+    y_max: np.ndarray
+    max_rate: np.ndarray
+    initial: np.ndarray | None = None   # in force before the first set point message; None: hold
+
+
+@dataclass(frozen=True)
+class FallbackConfig:
+    mode: str                  # hold | safe
+    safe_u: np.ndarray | None  # with mode safe
+    stale_timeout_s: float     # process seconds without a measurement before the loop falls back
+
+    def policy(self) -> FallbackPolicy:
+        return FallbackPolicy(self.mode, self.safe_u)
+
+
+@dataclass(frozen=True)
+class TimingConfig:
+    mode: str                  # periodic | lockstep
+    ts: float                  # process seconds per sample; equals the manifest's and plant's
+    time_scale: float = 1.0    # wall seconds per process second
+    max_steps: int | None = None
+
+
+@dataclass(frozen=True)
+class StatusConfig:
+    period_s: float            # process seconds between status records; 0: only at the end
+
+
+@dataclass(frozen=True)
+class DeployConfig:
+    path: Path
+    model_path: Path
+    manifest: Manifest
+    plant: PlantSpec | None
+    transport: Section         # opaque here: runtime.transport.config reads it
+    limits: Limits
+    setpoint: SetpointLimits
+    fallback: FallbackConfig
+    timing: TimingConfig
+    initial_u: np.ndarray
+    status: StatusConfig
+
+    @property
+    def n_u(self) -> int:
+        return self.manifest.n_u
+
+    @property
+    def n_y(self) -> int:
+        return self.manifest.n_y
+
+
+def load_deploy(path: str | Path, *, verify_model: bool = True) -> DeployConfig:
+    """Read and check a deploy file; with ``verify_model`` also the ONNX file (sha256, graph)."""
+    path = Path(path)
+    return parse_deploy(load_yaml(path), path, verify_model=verify_model)
+
+
+def parse_deploy(data: dict, path: str | Path, *, verify_model: bool = True) -> DeployConfig:
+    path = Path(path)
+    base = path.parent
+    top = Section(data, path)
+    top.unknown_keys(TOP_KEYS)
+
+    model_value = top.get_str("model")
+    model_path = _relative(base, model_value)
+    if not model_path.is_file():
+        raise top.error("model", model_value, f"an existing .onnx file (looked for {model_path})")
+    if not manifest_path_for(model_path).is_file():
+        raise top.error("model", model_value,
+                        f"an .onnx file with its manifest beside it (no {manifest_path_for(model_path).name})")
+    manifest = load_manifest(model_path)
+    if manifest.model_path.resolve() != model_path.resolve():
+        raise top.error("model", model_value,
+                        f"the file its manifest names ({manifest.path.name} says model_file "
+                        f"'{manifest.model_path.name}')")
+    n_u, n_y = manifest.n_u, manifest.n_y
+
+    plant = _plant(top, base)
+    if plant is not None:
+        check_against_plant(manifest, plant)
+
+    if not top.has("transport"):
+        raise top.error("transport", _MISSING,
+                        "a transport section (kind: zenoh or can, and its settings)")
+    transport = top.section("transport")
+
+    limits = _bounds(top, manifest)
+    setpoint = _setpoint(top, n_y, plant)
+    initial_u = np.array(top.get_vector("initial_u", n_u))
+    _inside(top, "initial_u", initial_u, limits)
+    timing = _timing(top, manifest, plant)
+    fallback = _fallback(top, n_u, limits, timing.ts)
+    status = top.section("status", {})
+    status.unknown_keys(("period_s",))
+    status_cfg = StatusConfig(status.get_float("period_s", 1.0, min=0.0))
+
+    if verify_model:
+        open_verified_session(manifest)  # sha256, opset, tensor names, dtype, shapes, a trial run
+
+    return DeployConfig(
+        path=path, model_path=model_path, manifest=manifest, plant=plant, transport=transport, limits=limits,
+        setpoint=setpoint, fallback=fallback, timing=timing, initial_u=initial_u, status=status_cfg,
+    )
+
+
+def make_transport(cfg: DeployConfig) -> Transport:
+    """The controller-role transport the deploy file's ``transport`` section describes (not opened)."""
+    from runtime.transport.config import transport_from_config
+
+    return transport_from_config(cfg.transport, "controller", cfg.n_u, cfg.n_y)
+
+
+def _relative(base: Path, value: str) -> Path:
+    p = Path(value).expanduser()
+    return p if p.is_absolute() else base / p
+
+
+def _plant(top: Section, base: Path) -> PlantSpec | None:
+    if not top.has("plant") or top.raw("plant") is None:
+        return None
+    value = top.get_str("plant")
+    # Only numpy + yaml: plant_spec, never sim_bridge.plant (which may pull in python-control).
+    from sim_bridge.plant_spec import PLANTS_DIR, load_plant_spec, plant_names
+
+    looks_like_path = value.endswith((".yaml", ".yml")) or "/" in value
+    if looks_like_path:
+        candidate = _relative(base, value)
+        if not candidate.is_file():
+            raise top.error("plant", value, f"a plant YAML file (looked for {candidate})")
+        return load_plant_spec(candidate)
+    if not (PLANTS_DIR / f"{value}.yaml").is_file():
+        raise top.error("plant", value, "a shipped plant (" + ", ".join(plant_names()) + ") or a path to a YAML file")
+    return load_plant_spec(value)
+
+
+def _bounds(top: Section, manifest: Manifest) -> Limits:
+    outer = Limits.from_manifest(manifest)
+    sec = top.section("bounds", {})
+    sec.unknown_keys(("u_min", "u_max", "du_max"))
+    n_u = manifest.n_u
+    u_min = np.array(sec.get_vector("u_min", n_u, outer.u_min.tolist()))
+    u_max = np.array(sec.get_vector("u_max", n_u, outer.u_max.tolist()))
+    du_max = np.array(sec.get_vector("du_max", n_u, outer.du_max.tolist()))
+    src = f"the model's bounds in {manifest.path.name}; a deploy file may only tighten them"
+    if np.any(u_min < outer.u_min):
+        raise sec.error("u_min", u_min.tolist(), f">= {outer.u_min.tolist()}, {src}")
+    if np.any(u_max > outer.u_max):
+        raise sec.error("u_max", u_max.tolist(), f"<= {outer.u_max.tolist()}, {src}")
+    if np.any(du_max > outer.du_max):
+        raise sec.error("du_max", du_max.tolist(), f"<= {outer.du_max.tolist()}, {src}")
+    if np.any(du_max <= 0):
+        raise sec.error("du_max", du_max.tolist(), "positive largest moves per sample")
+    if np.any(u_min >= u_max):
+        raise sec.error("u_min", u_min.tolist(), f"each u_min < u_max (u_max is {u_max.tolist()})")
+    return Limits.of(u_min, u_max, du_max, n_u)
+
+
+def _inside(sec: Section, key: str, u: np.ndarray, limits: Limits) -> None:
+    if np.any(u < limits.u_min) or np.any(u > limits.u_max):
+        raise sec.error(key, u.tolist(), f"inputs within the bounds [{limits.u_min.tolist()}, {limits.u_max.tolist()}]")
+
+
+def _setpoint(top: Section, n_y: int, plant: PlantSpec | None) -> SetpointLimits:
+    sec = top.section("setpoint", {})
+    sec.unknown_keys(("min", "max", "max_rate", "initial"))
+    if plant is None and not (sec.has("min") and sec.has("max")):
+        missing = "min" if not sec.has("min") else "max"
+        raise sec.error(missing, _MISSING, f"a list of {n_y} numbers (required without a plant; "
+                                           "with one, its output range is the default)")
+    y_min = np.array(sec.get_vector("min", n_y, None if plant is None else plant.y_min.tolist()))
+    y_max = np.array(sec.get_vector("max", n_y, None if plant is None else plant.y_max.tolist()))
+    if np.any(y_min >= y_max):
+        raise sec.error("min", y_min.tolist(), f"each min < max (max is {y_max.tolist()})")
+    if plant is not None:
+        where = f"within the output range of plant '{plant.name}'"
+        if np.any(y_min < plant.y_min):
+            raise sec.error("min", y_min.tolist(), f">= {plant.y_min.tolist()}, {where}")
+        if np.any(y_max > plant.y_max):
+            raise sec.error("max", y_max.tolist(), f"<= {plant.y_max.tolist()}, {where}")
+    rate = sec.raw("max_rate", None)
+    if rate is None:
+        max_rate = np.full(n_y, np.inf)
+    else:
+        max_rate = np.array(sec.get_vector("max_rate", n_y))
+        if np.any(max_rate <= 0):
+            raise sec.error("max_rate", max_rate.tolist(), "positive rates (output units per process second)")
+    initial = None
+    if sec.raw("initial", None) is not None:
+        initial = np.array(sec.get_vector("initial", n_y))
+        if np.any(initial < y_min) or np.any(initial > y_max):
+            raise sec.error("initial", initial.tolist(), f"set points within [{y_min.tolist()}, {y_max.tolist()}]")
+    return SetpointLimits(y_min, y_max, max_rate, initial)
+
+
+def _fallback(top: Section, n_u: int, limits: Limits, ts: float) -> FallbackConfig:
+    sec = top.section("fallback", {})
+    sec.unknown_keys(("mode", "safe_u", "stale_timeout_s"))
+    mode = sec.get_str("mode", "hold", choices=FALLBACK_MODES)
+    safe_u = None
+    if mode == "safe":
+        safe_u = np.array(sec.get_vector("safe_u", n_u))
+        _inside(sec, "safe_u", safe_u, limits)
+    elif sec.has("safe_u"):
+        raise sec.error("safe_u", sec.raw("safe_u"), "no safe_u with mode 'hold' (set mode: safe to use it)")
+    stale = sec.get_float("stale_timeout_s", STALE_SAMPLES * ts, positive=True)
+    if stale <= ts:
+        # Shorter than a sample, the loop would fall back between every two measurements.
+        raise sec.error("stale_timeout_s", stale, f"a time longer than one sample (timing.ts = {ts} s)")
+    return FallbackConfig(mode, safe_u, stale)
+
+
+def _timing(top: Section, manifest: Manifest, plant: PlantSpec | None) -> TimingConfig:
+    sec = top.section("timing", {})
+    sec.unknown_keys(("mode", "ts", "time_scale", "max_steps"))
+    mode = sec.get_str("mode", "periodic", choices=TIMING_MODES)
+    ts = sec.get_float("ts", positive=True)
+    if abs(ts - manifest.ts) > _TS_TOL * max(1.0, ts):
+        raise sec.error("ts", ts, f"{manifest.ts}, the sample time the model was trained for ({manifest.path.name})")
+    if plant is not None and abs(ts - plant.ts) > _TS_TOL * max(1.0, ts):
+        raise sec.error("ts", ts, f"{plant.ts}, the sample time of plant '{plant.name}'")
+    time_scale = sec.get_float("time_scale", 1.0, positive=True)
+    max_steps = sec.raw("max_steps", None)
+    if max_steps is not None:
+        max_steps = sec.get_int("max_steps", min=1)
+    return TimingConfig(mode, ts, time_scale, max_steps)
+

@@ -1,0 +1,349 @@
+"""The loop driver: ``read -> update -> write`` around one ControllerCore and one Transport.
+
+Library API (``neuroctl run`` uses it; ``neuroctl sil`` runs it in a thread or a subprocess):
+
+    from runtime.deploy import load_deploy
+    from runtime.loop import build_loop
+
+    cfg = load_deploy("deploy.yaml")               # everything checked before anything starts
+    loop = build_loop(cfg)                         # or build_loop(cfg, transport=my_transport)
+    status = loop.run(max_steps=None, stop=None)   # blocks; returns the final status record
+    loop.stop()                                    # from another thread (or set the ``stop`` Event)
+
+``run`` opens the transport and closes it when it returns (pass ``manage_transport=False`` to
+``build_loop`` to keep that yourself).  It returns on ``max_steps`` (argument, else
+``timing.max_steps``), on ``stop``, or when the transport raises.
+
+Timing modes (``timing.mode``):
+
+- ``periodic``: a tick every ``ts * time_scale`` wall seconds on the monotonic clock; between
+  ticks the loop receives (measurements keep the latest, set points are checked).  At a tick the
+  latest measurement is used (sample and hold).  A tick woken more than a period late counts the
+  skipped ticks as ``deadline_misses`` and does not replay them (no bursts of catch-up inputs).
+  Jitter is the wake-up lateness against the tick's deadline (after skipping missed slots).
+  ``u`` goes out with the tick number as seq, the wall clock as t; the core sees t = k * ts.
+- ``lockstep`` (deterministic software-in-the-loop): one step per new measurement; ``u`` answers
+  with the measurement's seq and t, and the core sees the measurement's t.  A measurement whose
+  seq does not increase is rejected (``y_seq``).  No sample is ever invented.
+
+Set points (``setpoint`` section): a message outside [min, max] (any element) or of the wrong
+length is rejected and counted (``setpoint_range``, ``setpoint_length``); the set point in force
+keeps its value.  Rate: an accepted set point becomes the *target*, and the set point in force
+ramps towards it by at most ``max_rate * ts`` per step (ramp-limited, never rejected for its rate,
+so an operator's step becomes a ramp).  The first set point is in force at once unless
+``setpoint.initial`` was given, which is then the start of the ramp.  With no set point at all the
+core holds ``initial_u`` (fallback reason ``no_setpoint``).
+
+Staleness: no accepted measurement for ``fallback.stale_timeout_s`` (process seconds, scaled like
+everything else, measured on this device's clock from reception, not the sender's stamp) is a
+stale period: ``stale: true`` in the status, counted once per period in ``stale_periods``.  In
+periodic mode each tick then calls ``core.fallback(t, "stale")`` (hold or safe input, still
+limited, history still fed); the first tick after a fresh measurement is back on the model, rate
+limited from the held input (bumpless).  Before the first measurement the reason is
+``no_measurement``.  In lockstep mode there is no tick to fill: the stale period is flagged and the
+last input stays applied until the next measurement.
+
+Status record (``transport.send_status``, every ``status.period_s`` process seconds and once at
+the end; all plain JSON types):
+
+    format "neuroctl.status/1", model, timing, mode ("model"|"fallback"), fallback_reason, stale,
+    steps, model_steps, fallback_steps {reason: n}, fallback_entries, stale_periods,
+    deadline_misses, jitter_us {last, mean, max} (periodic), last_step_us, max_step_us,
+    rejected {transport: {...}, loop: {...}, core: {...}}, limited {rate, bounds}, received, sent,
+    u, y, setpoint, setpoint_target, uptime_s
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from runtime.controller import ControllerCore
+from runtime.deploy import DeployConfig, SetpointLimits, make_transport
+
+if TYPE_CHECKING:
+    from runtime.transport.base import Sample, Transport
+
+STATUS_FORMAT = "neuroctl.status/1"
+MAX_WAIT_S = 0.05  # longest single wait in wall seconds, so stop() is honoured within ~50 ms
+
+
+def build_loop(cfg: DeployConfig, transport: Transport | None = None, *, manage_transport: bool = True,
+               on_status: Callable[[dict], None] | None = None) -> ControlLoop:
+    """A ready loop for ``cfg``: the core is loaded (and verified again); the transport is not opened yet.
+
+    ``on_status`` is called with every status record too (``neuroctl run --print-status``, tests).
+    """
+    core = ControllerCore.from_manifest(cfg.model_path, cfg.plant, limits=cfg.limits, fallback=cfg.fallback.policy())
+    if transport is None:
+        transport = make_transport(cfg)
+    return ControlLoop(core, transport, cfg, manage_transport=manage_transport, on_status=on_status)
+
+
+class SetpointFilter:
+    """Range check and rate ramp of the set point (see the module docstring)."""
+
+    def __init__(self, limits: SetpointLimits, ts: float) -> None:
+        self.limits = limits
+        self.max_step = limits.max_rate * ts   # inf where unlimited
+        self.target: np.ndarray | None = None if limits.initial is None else limits.initial.copy()
+        self.in_force: np.ndarray | None = self.target.copy() if self.target is not None else None
+
+    def offer(self, values: np.ndarray) -> str | None:
+        """Accept a new target, or return why not."""
+        lim = self.limits
+        if values.shape != lim.y_min.shape:
+            return "setpoint_length"
+        if not np.all(np.isfinite(values)):
+            return "setpoint_nonfinite"
+        if np.any(values < lim.y_min) or np.any(values > lim.y_max):
+            return "setpoint_range"
+        self.target = values.astype(float, copy=True)
+        if self.in_force is None:
+            self.in_force = self.target.copy()
+        return None
+
+    def advance(self) -> np.ndarray | None:
+        """One step of the ramp; the set point in force for this sample."""
+        if self.in_force is None:
+            return None
+        if not np.array_equal(self.in_force, self.target):
+            step = np.clip(self.target - self.in_force, -self.max_step, self.max_step)
+            self.in_force = self.in_force + step
+        return self.in_force
+
+
+class ControlLoop:
+    def __init__(self, core: ControllerCore, transport: Transport, cfg: DeployConfig, *,
+                 manage_transport: bool = True, on_status: Callable[[dict], None] | None = None) -> None:
+        self.core, self.transport, self.cfg = core, transport, cfg
+        self.manage_transport = manage_transport
+        self.on_status = on_status
+        self._stop = threading.Event()
+        self._reset_state()
+
+    def _reset_state(self) -> None:
+        self.setpoint = SetpointFilter(self.cfg.setpoint, self.cfg.timing.ts)
+        self.steps = 0
+        self.stale = False
+        self.stale_periods = 0
+        self.deadline_misses = 0
+        self.rejected: dict[str, int] = {}
+        self._jitter_last = self._jitter_sum = self._jitter_max = 0.0
+        self._jitter_n = 0
+        self.last_step_us = self.max_step_us = 0.0
+        self._y: np.ndarray | None = None
+        self._y_seq: int | None = None
+        self._y_t = 0.0
+        self._y_wall = 0.0
+        self._start_wall = time.monotonic()
+
+    # --- control -------------------------------------------------------------------------------
+
+    def stop(self) -> None:
+        """Ask ``run`` to return (thread-safe); it does so within about MAX_WAIT_S."""
+        self._stop.set()
+
+    def run(self, max_steps: int | None = None, stop: threading.Event | None = None) -> dict[str, Any]:
+        """Run until ``max_steps`` steps, ``stop`` or ``self.stop()``; return the final status record."""
+        if max_steps is None:
+            max_steps = self.cfg.timing.max_steps
+        self._stop.clear()
+        external = stop
+
+        def stopping() -> bool:
+            return self._stop.is_set() or (external is not None and external.is_set())
+
+        self.core.reset(self.cfg.initial_u)
+        self._reset_state()
+        if self.manage_transport:
+            self.transport.open()
+        try:
+            self._next_status = self._start_wall + self._status_period_wall()
+            if self.cfg.timing.mode == "lockstep":
+                self._run_lockstep(max_steps, stopping)
+            else:
+                self._run_periodic(max_steps, stopping)
+            final = self.status()
+            self._publish(final)
+            return final
+        finally:
+            if self.manage_transport:
+                self.transport.close()
+
+    # --- the two timing modes ---------------------------------------------------------------------
+
+    def _run_periodic(self, max_steps: int | None, stopping) -> None:
+        ts, scale = self.cfg.timing.ts, self.cfg.timing.time_scale
+        period = ts * scale
+        stale_wall = self.cfg.fallback.stale_timeout_s * scale
+        clock = time.monotonic
+        self._y_wall = self._start_wall   # the first measurement is due within the stale timeout
+        deadline = self._start_wall + period
+        core, send = self.core, self.transport.send
+        k = 0
+        while max_steps is None or k < max_steps:
+            self._receive_until(deadline, stopping)
+            if stopping():
+                return
+            now = clock()
+            late = now - deadline
+            if late >= period:
+                missed = int(late // period)
+                self.deadline_misses += missed
+                deadline += missed * period
+                late -= missed * period
+            self._record_jitter(late)  # lateness within the slot; whole missed slots are counted above
+            t0 = time.perf_counter_ns()
+            t = k * ts
+            sp = self.setpoint.advance()
+            if now - self._y_wall > stale_wall:
+                self._mark_stale(True)
+                u = core.fallback(t, "stale")
+            else:
+                self._mark_stale(False)
+                if self._y is None:
+                    u = core.fallback(t, "no_measurement")
+                elif sp is None:
+                    u = core.fallback(t, "no_setpoint")
+                else:
+                    u = core.update(self._y, sp, t)
+            send("u", k, time.time(), u)
+            self._record_step(t0)
+            k += 1
+            deadline += period
+            self._maybe_status(clock())
+
+    def _run_lockstep(self, max_steps: int | None, stopping) -> None:
+        stale_wall = self.cfg.fallback.stale_timeout_s * self.cfg.timing.time_scale
+        clock = time.monotonic
+        self._y_wall = self._start_wall
+        core, recv, send = self.core, self.transport.recv, self.transport.send
+        while (max_steps is None or self.steps < max_steps) and not stopping():
+            sample = recv(MAX_WAIT_S)
+            now = clock()
+            accepted = sample is not None and self._accept(sample, now)
+            if accepted and sample.kind == "y":
+                t0 = time.perf_counter_ns()
+                self._mark_stale(False)
+                sp = self.setpoint.advance()
+                u = core.fallback(sample.t, "no_setpoint") if sp is None else core.update(self._y, sp, sample.t)
+                send("u", sample.seq, sample.t, u)
+                self._record_step(t0)
+            elif now - self._y_wall > stale_wall:
+                # Nothing to answer, so nothing is sent; flagged so the operator sees it.
+                self._mark_stale(True)
+            self._maybe_status(now)
+
+    # --- pieces -----------------------------------------------------------------------------
+
+    def _receive_until(self, deadline: float, stopping) -> None:
+        clock, recv = time.monotonic, self.transport.recv
+        while True:
+            remaining = deadline - clock()
+            if remaining <= 0 or stopping():
+                return
+            sample = recv(min(remaining, MAX_WAIT_S))
+            if sample is not None:
+                self._accept(sample, clock())
+
+    def _accept(self, s: Sample, now: float) -> bool:
+        """Take in one received sample; True when it was an accepted measurement or set point."""
+        values = np.asarray(s.values, float).reshape(-1)
+        if s.kind == "y":
+            if values.shape != (self.cfg.n_y,):
+                return self._reject("y_length")
+            if not np.all(np.isfinite(values)):
+                return self._reject("y_nonfinite")
+            if self.cfg.timing.mode == "lockstep" and self._y_seq is not None and s.seq <= self._y_seq:
+                return self._reject("y_seq")
+            self._y, self._y_seq, self._y_t, self._y_wall = values, s.seq, s.t, now
+            return True
+        if s.kind == "setpoint":
+            why = self.setpoint.offer(values)
+            return True if why is None else self._reject(why)
+        return self._reject("unexpected_kind")
+
+    def _reject(self, reason: str) -> bool:
+        self.rejected[reason] = self.rejected.get(reason, 0) + 1
+        return False
+
+    def _mark_stale(self, stale: bool) -> None:
+        if stale and not self.stale:
+            self.stale_periods += 1
+        self.stale = stale
+
+    def _record_jitter(self, late_wall: float) -> None:
+        us = max(0.0, late_wall) * 1e6
+        self._jitter_last = us
+        self._jitter_sum += us
+        self._jitter_n += 1
+        if us > self._jitter_max:
+            self._jitter_max = us
+
+    def _record_step(self, t0_ns: int) -> None:
+        self.steps += 1
+        us = (time.perf_counter_ns() - t0_ns) / 1e3
+        self.last_step_us = us
+        if us > self.max_step_us:
+            self.max_step_us = us
+
+    def _status_period_wall(self) -> float:
+        p = self.cfg.status.period_s
+        return math.inf if p <= 0 else p * self.cfg.timing.time_scale
+
+    def _maybe_status(self, now: float) -> None:
+        if now >= self._next_status:
+            self._publish(self.status())
+            period = self._status_period_wall()
+            self._next_status += period
+            if self._next_status <= now:  # fell behind (e.g. a stall): do not send a burst
+                self._next_status = now + period
+
+    # --- status -----------------------------------------------------------------------------
+
+    def _publish(self, record: dict[str, Any]) -> None:
+        self.transport.send_status(record)
+        if self.on_status is not None:
+            self.on_status(record)
+
+    def status(self) -> dict[str, Any]:
+        core, c = self.core, self.core.counters
+        mode = "fallback" if self.stale or core.mode == "fallback" else "model"
+        reason = "stale" if self.stale else core.fallback_reason
+        sp, target = self.setpoint.in_force, self.setpoint.target
+        tc = self.transport.counters
+        return {
+            "format": STATUS_FORMAT,
+            "model": core.manifest.name,
+            "timing": self.cfg.timing.mode,
+            "mode": mode,
+            "fallback_reason": reason if mode == "fallback" else None,
+            "stale": self.stale,
+            "steps": self.steps,
+            "model_steps": c.model_steps,
+            "fallback_steps": dict(c.fallback_steps),
+            "fallback_entries": c.fallback_entries,
+            "stale_periods": self.stale_periods,
+            "deadline_misses": self.deadline_misses,
+            "jitter_us": (None if self.cfg.timing.mode == "lockstep" else {
+                "last": round(self._jitter_last, 1),
+                "mean": round(self._jitter_sum / self._jitter_n, 1) if self._jitter_n else 0.0,
+                "max": round(self._jitter_max, 1)}),
+            "last_step_us": round(self.last_step_us, 1),
+            "max_step_us": round(self.max_step_us, 1),
+            "rejected": {"transport": dict(tc.rejected), "loop": dict(self.rejected), "core": dict(c.rejected)},
+            "limited": dict(c.limited),
+            "received": tc.received,
+            "sent": tc.sent,
+            "u": core.u.tolist(),
+            "y": None if self._y is None else self._y.tolist(),
+            "setpoint": None if sp is None else sp.tolist(),
+            "setpoint_target": None if target is None else target.tolist(),
+            "uptime_s": round(time.monotonic() - self._start_wall, 3),
+        }
