@@ -150,7 +150,8 @@ def save_dataset(path: str | Path, data: Dataset) -> Path:
     with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_STORED, allowZip64=True) as zf:
         for name, arr in entries.items():
             buf = io.BytesIO()
-            np.lib.format.write_array(buf, np.ascontiguousarray(arr), allow_pickle=False)
+            # ascontiguousarray would turn the 0-d meta string into shape (1,); load_dataset wants 0-d.
+            np.lib.format.write_array(buf, np.ascontiguousarray(arr) if arr.ndim else arr, allow_pickle=False)
             # Fixed timestamp: the same data give the same bytes.
             zf.writestr(zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0)), buf.getvalue())
     tmp.replace(path)  # a crash mid-write leaves no truncated file under the real name
