@@ -123,3 +123,15 @@ def test_yaml_syntax_error_is_one_line(tmp_path: Path):
     path.write_text("model: [unclosed\n")
     with pytest.raises(ConfigError, match="valid YAML"):
         load_deploy(path)
+
+
+@pytest.mark.parametrize("example", ["deploy_siso_zenoh.yaml", "deploy_siso_can.yaml"])
+def test_the_shipped_examples_are_valid_deploy_files(tmp_path: Path, model: Path, example: str):
+    data = yaml.safe_load((Path(__file__).parents[1] / "examples" / example).read_text())
+    assert data["model"] == "../exported_models/siso_ddpg.onnx"
+    data["model"] = str(model)  # a test model for the same plant: everything else as shipped
+    path = tmp_path / example
+    path.write_text(yaml.safe_dump(data))
+    cfg = load_deploy(path)
+    assert cfg.plant.name == "siso" and cfg.timing.ts == 1.0
+    assert cfg.transport.get_str("kind") in ("zenoh", "can")
