@@ -1,0 +1,119 @@
+"""The deploy file's ``transport:`` section -> a Transport (reference: docs/protocol.md, "Configuration").
+
+    transport:                          transport:
+      kind: zenoh                         kind: can
+      prefix: neuroctl/siso               interface: socketcan      # or virtual (tests)
+      mode: peer                          channel: can0
+      listen: [tcp/127.0.0.1:7447]        node_id: 0                # IDs = DBC IDs + 16 * node_id
+      connect: []                         bitrate: 500000           # where the interface sets it
+      multicast_scouting: false           data_bitrate: 2000000
+                                          bitrate_switch: true
+
+Nothing is imported from zenoh or python-can here: the chosen transport imports its library when
+it opens, so a CAN device needs no Zenoh and ``--check`` works before the bus is up.
+"""
+
+from __future__ import annotations
+
+import re
+
+from runtime.transport.base import ROLES, Transport
+from runtime.yamlconf import Section
+
+KINDS = ("zenoh", "can")
+ZENOH_KEYS = ("kind", "prefix", "mode", "listen", "connect", "multicast_scouting")
+CAN_KEYS = ("kind", "interface", "channel", "node_id", "bitrate", "data_bitrate", "bitrate_switch")
+ZENOH_MODES = ("peer", "client")
+# <protocol>/<address>[#config]: tcp/127.0.0.1:7447, udp/[::1]:7447, tls/host:7447, unixsock-stream/path
+_ENDPOINT = re.compile(r"^[a-z][a-z0-9-]*/\S+$")
+# A key-expression prefix: chunks of plain characters separated by single '/', no wildcards.
+_PREFIX = re.compile(r"^[^/*$?#\s]+(/[^/*$?#\s]+)*$")
+
+
+def transport_from_config(section: Section, role: str, n_u: int, n_y: int) -> Transport:
+    """Check ``section`` completely and build (not open) the transport for ``role``."""
+    if role not in ROLES:
+        raise ValueError(f"role must be one of {ROLES}, got {role!r}")
+    kind = _kind(section)
+    if kind == "zenoh":
+        return _zenoh(section, role, n_u, n_y)
+    return _can(section, role, n_u, n_y)
+
+
+def _kind(section: Section) -> str:
+    # 'kind' is the key (docs/deploy.md, examples/); 'type' is accepted as its synonym.
+    if section.has("kind") and section.has("type"):
+        raise section.error("type", section.raw("type"), "either 'kind' or 'type', not both")
+    name = "type" if section.has("type") else "kind"
+    return section.get_str(name, choices=KINDS)
+
+
+def _zenoh(section: Section, role: str, n_u: int, n_y: int) -> Transport:
+    from runtime.transport.zenoh_transport import DEFAULT_ENDPOINT, DEFAULT_PREFIX, ZenohTransport
+
+    section.unknown_keys(ZENOH_KEYS + ("type",))
+    prefix = section.get_str("prefix", DEFAULT_PREFIX)
+    if not _PREFIX.match(prefix):
+        raise section.error("prefix", prefix, "a key-expression prefix like 'neuroctl/line1' "
+                                              "(no wildcards * $ ? #, no empty chunks, no spaces)")
+    mode = section.get_str("mode", "peer", choices=ZENOH_MODES)
+    listen = _endpoints(section, "listen")
+    connect = _endpoints(section, "connect")
+    if listen is None and connect is None:
+        # Defaults for one machine: the controller listens on loopback, the others connect to it.
+        hub = role == "controller" and mode == "peer"
+        listen, connect = ([DEFAULT_ENDPOINT], []) if hub else ([], [DEFAULT_ENDPOINT])
+    listen, connect = listen or [], connect or []
+    if mode == "client":
+        if listen:
+            raise section.error("listen", listen, "no listen endpoints in mode 'client' (a client only "
+                                                  "connects; use mode 'peer' to listen)")
+        if not connect:
+            raise section.error("connect", connect, "at least one router endpoint in mode 'client'")
+    if not listen and not connect:
+        raise section.error("listen", listen, "at least one listen or connect endpoint")
+    scouting = section.get_bool("multicast_scouting", False)
+    return ZenohTransport(role, prefix, n_u, n_y, listen=listen, connect=connect, mode=mode,
+                          multicast_scouting=scouting)
+
+
+def _endpoints(section: Section, name: str) -> list[str] | None:
+    if not section.has(name):
+        return None
+    value = section.raw(name)
+    if isinstance(value, str):
+        value = [value]  # one endpoint need not be written as a list
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise section.error(name, value, "a list of Zenoh endpoints like tcp/127.0.0.1:7447")
+    for v in value:
+        if not _ENDPOINT.match(v):
+            raise section.error(name, v, "a Zenoh endpoint <protocol>/<address>, e.g. tcp/127.0.0.1:7447")
+    return list(value)
+
+
+def _can(section: Section, role: str, n_u: int, n_y: int) -> Transport:
+    from runtime.transport.can_transport import INTERFACES, MAX_NODE_ID, MAX_VALUES, CanTransport
+
+    section.unknown_keys(CAN_KEYS + ("type",))
+    if max(n_u, n_y) > MAX_VALUES:
+        name = "type" if section.has("type") else "kind"
+        raise section.error(name, "can", f"a loop of at most {MAX_VALUES} inputs and outputs for CAN "
+                                         f"(this model has n_u={n_u}, n_y={n_y}); use kind: zenoh")
+    interface = section.get_str("interface", "socketcan", choices=INTERFACES)
+    channel = section.get_str("channel", "can0")
+    if not channel:
+        raise section.error("channel", channel, "a CAN channel name such as can0")
+    node_id = section.get_int("node_id", 0, min=0)
+    if node_id > MAX_NODE_ID:
+        raise section.error("node_id", node_id, f"an integer 0..{MAX_NODE_ID}")
+    bitrate = _optional_rate(section, "bitrate")
+    data_bitrate = _optional_rate(section, "data_bitrate")
+    brs = section.get_bool("bitrate_switch", True)
+    return CanTransport(role, n_u, n_y, interface=interface, channel=channel, node_id=node_id,
+                        bitrate=bitrate, data_bitrate=data_bitrate, bitrate_switch=brs)
+
+
+def _optional_rate(section: Section, name: str) -> int | None:
+    if section.raw(name, None) is None:
+        return None
+    return section.get_int(name, min=1)
