@@ -158,7 +158,8 @@ class Plant:
         if self._noisy_in:
             u = u + self.rng.normal(size=(self.batch, self.n_u)) * self.input_std
         # Actuators saturate at their physical range; a controller's violation is still counted
-        # by evaluation, which looks at the commanded input.
-        u = np.clip(u, self.u_min, self.u_max)
+        # by evaluation, which looks at the commanded input.  (minimum/maximum, not np.clip:
+        # same result, ~2 us less per step, which is a tenth of an MPC data-generation step.)
+        u = np.minimum(np.maximum(u, self.u_min), self.u_max)
         self.x = self.x @ self._At + u @ self._Bgt
         return self.output()
