@@ -1,0 +1,317 @@
+"""Set-point tracking as a reinforcement-learning task, over the shared vectorised ``Plant``.
+
+The task is Part 2 of docs/ddpg.md (after [AdCONIP 2017] Algorithm 1):
+
+- observation: the model-input window of ``runtime.features`` (flattened), i.e. exactly what the
+  runtime's ``History`` will feed the exported actor, so nothing is lost between training and
+  deployment;
+- action: u in the plant's bounds (``absolute``) or a move Δu (``increment``), applied with the
+  runtime's limit rule (``apply_action``: rate limit around u[k-1], then the bounds, exactly as
+  ``runtime.controller.ControllerCore._limit``);
+- reward: ``c`` if every output is within ``eps`` of its set point, else ``-sum_i |y_i - y_sp,i|``,
+  computed on the output the action produced, y[k+1];
+- episodes: at most ``episode_steps`` samples, ending early (``terminated``) once every output has
+  been within ``eps`` for ``hold_steps`` consecutive samples; a random set point and a random
+  initial output (the plant at rest there) per episode.
+
+``TrackingVecEnv`` steps ``n_envs`` copies with one ``Plant(batch=n_envs)`` (no per-copy Python
+objects); ``TrackingEnv`` is the one-copy ``gymnasium.Env`` that SB3 and the env checker see;
+``closed_loop_batch`` runs a policy from rest over many set points at once, the way
+``neuroctl eval`` runs one (used for the periodic greedy evaluation during training).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import gymnasium as gym
+import numpy as np
+
+from runtime.features import FeatureSpec
+from sim_bridge.closed_loop import OE_TAIL
+from sim_bridge.plant import Plant
+from sim_bridge.plant_spec import PlantSpec, load_plant_spec
+
+ACTION_KINDS = ("absolute", "increment")
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    """What the agent is asked to do; the values not given by the papers are marked so."""
+
+    action_kind: str = "absolute"
+    episode_steps: int = 200          # [AdCONIP]
+    eps: float = 0.01                 # AIChE example 1 uses 0.01
+    bonus: float = 1.0                # c: not given in the papers; any c > 0 rewards being on target
+    hold_steps: int = 5               # [AdCONIP]: 5 consecutive samples within eps end the episode
+    # Increments: the largest move per sample the agent may command (None: the plant's du_max).
+    # It becomes the manifest's du_max, so the runtime limits exactly as training did.
+    du_limit: float | None = None
+    # Training set points: a grid over the output range with this spacing (1.0: the integers of
+    # [AdCONIP]), keeping pairs whose outputs differ by at most ``max_sp_diff`` and whose steady
+    # input lies inside the bounds (the column cannot reach every pair).
+    sp_spacing: float = 1.0
+    max_sp_diff: float | None = None
+    # Initial output: "uniform" over the output range (subject to the same two conditions) or
+    # "grid" (drawn from the training set points).
+    y0_mode: str = "uniform"
+
+    def __post_init__(self) -> None:
+        if self.action_kind not in ACTION_KINDS:
+            raise ValueError(f"action_kind must be one of {ACTION_KINDS}, got {self.action_kind!r}")
+        if self.y0_mode not in ("uniform", "grid"):
+            raise ValueError(f"y0_mode must be 'uniform' or 'grid', got {self.y0_mode!r}")
+
+
+def reachable(plant: Plant, y: np.ndarray, margin: float = 0.0) -> np.ndarray:
+    """Rows of ``y`` (M, n_y) whose steady input lies inside the bounds (shrunk by ``margin``)."""
+    u = plant.steady_input(y)
+    span = plant.u_max - plant.u_min
+    ok = np.all((u >= plant.u_min + margin * span) & (u <= plant.u_max - margin * span), axis=1)
+    # A non-square or singular plant: the least-squares input must really produce y.
+    ok &= np.all(np.abs(u @ plant.dc_gain().T - y) < 1e-6, axis=1)
+    return ok
+
+
+def training_setpoints(plant: Plant, task: TaskConfig) -> np.ndarray:
+    """The grid of set points an agent trains on, (M, n_y)."""
+    axes = [np.arange(lo, hi + 1e-9, task.sp_spacing) for lo, hi in zip(plant.spec.y_min, plant.spec.y_max)]
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, plant.n_y)
+    keep = reachable(plant, grid)
+    if task.max_sp_diff is not None and plant.n_y > 1:
+        keep &= (grid.max(axis=1) - grid.min(axis=1)) <= task.max_sp_diff + 1e-9
+    return grid[keep]
+
+
+def action_bounds(plant: Plant | PlantSpec, task: TaskConfig) -> tuple[np.ndarray, np.ndarray]:
+    """The agent's action box: u's bounds, or +-du_limit for increments."""
+    if task.action_kind == "absolute":
+        return np.asarray(plant.u_min, float), np.asarray(plant.u_max, float)
+    du = np.asarray(plant.du_max if task.du_limit is None else
+                    np.minimum(task.du_limit, plant.du_max), float)
+    return -du, du
+
+
+def limits_for(plant: Plant | PlantSpec, task: TaskConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(u_min, u_max, du_max) the runtime applies; training applies the same."""
+    du = np.asarray(plant.du_max, float)
+    if task.action_kind == "increment" and task.du_limit is not None:
+        du = np.minimum(du, task.du_limit)
+    return np.asarray(plant.u_min, float), np.asarray(plant.u_max, float), du
+
+
+def apply_action(a: np.ndarray, u_prev: np.ndarray, kind: str, u_min, u_max, du_max) -> np.ndarray:
+    """The runtime's limit rule: command, then rate limit around u[k-1], then bounds."""
+    cmd = u_prev + a if kind == "increment" else a
+    u = np.clip(cmd, u_prev - du_max, u_prev + du_max)
+    return np.clip(u, u_min, u_max)
+
+
+def effective_action_bounds(u_prev: np.ndarray, kind: str, u_min, u_max, du_max) -> tuple[np.ndarray, np.ndarray]:
+    """Per-sample interval of actions that the limit rule leaves unchanged (for gradient inversion).
+
+    Outside it the applied input no longer moves with the action, so the critic learns nothing
+    about it and the actor should not go there.
+    """
+    lo = np.maximum(u_prev - du_max, u_min)
+    hi = np.minimum(u_prev + du_max, u_max)
+    if kind == "increment":
+        return lo - u_prev, hi - u_prev
+    return lo, hi
+
+
+class BatchFeatures:
+    """``runtime.features.History`` for a batch: (B, window, width) windows, rows reset independently.
+
+    Same numbers as ``History`` for every copy (tests/test_env.py holds them to it), in numpy only.
+    """
+
+    def __init__(self, spec: FeatureSpec, batch: int) -> None:
+        self.spec = spec
+        self.buf = np.zeros((batch, spec.window, spec.width), dtype=np.float32)
+        self.e_int = np.zeros((batch, spec.n_y))
+
+    def _rows(self, y: np.ndarray, y_sp: np.ndarray, u_prev: np.ndarray, e_int: np.ndarray) -> np.ndarray:
+        e = y_sp - y
+        parts = {"y": y, "y_sp": y_sp, "u_prev": u_prev, "e": e, "e_int": e_int}
+        return np.concatenate([parts[s] for s in self.spec.signals], axis=1)
+
+    def _integrate(self, idx, y: np.ndarray, y_sp: np.ndarray) -> np.ndarray:
+        if "e_int" in self.spec.signals:
+            lim = float(self.spec.e_int_limit)
+            self.e_int[idx] = np.clip(self.e_int[idx] + (y_sp - y) * self.spec.ts, -lim, lim)
+        return self.e_int[idx]
+
+    def reset(self, idx: np.ndarray, y: np.ndarray, y_sp: np.ndarray, u_prev: np.ndarray) -> None:
+        """Start copies ``idx`` afresh at their first sample (the window repeats that row)."""
+        self.e_int[idx] = 0.0
+        row = self._rows(y, y_sp, u_prev, self._integrate(idx, y, y_sp))
+        self.buf[idx] = row[:, None, :]
+
+    def push(self, y: np.ndarray, y_sp: np.ndarray, u_prev: np.ndarray) -> None:
+        """Add the next sample to every copy."""
+        row = self._rows(y, y_sp, u_prev, self._integrate(slice(None), y, y_sp))
+        self.buf[:, :-1] = self.buf[:, 1:]
+        self.buf[:, -1] = row
+
+    def flat(self) -> np.ndarray:
+        return self.buf.reshape(self.buf.shape[0], -1).copy()
+
+
+class TrackingVecEnv:
+    """``n_envs`` tracking episodes on one ``Plant(batch=n_envs)``; copies reset on request.
+
+    ``step`` returns the next observation before any reset (the transition's s'), the reward and
+    the ``terminated``/``truncated`` flags; ``reset_done(mask)`` then starts new episodes there.
+    """
+
+    def __init__(self, plant: PlantSpec | str, features: FeatureSpec, task: TaskConfig, *, n_envs: int = 1,
+                 seed: int = 0, setpoints: np.ndarray | None = None, output_variance=None,
+                 input_variance=None) -> None:
+        spec = load_plant_spec(plant) if isinstance(plant, str) else plant
+        self.plant = Plant(spec, batch=n_envs, seed=seed, output_variance=output_variance,
+                           input_variance=input_variance)
+        if (features.n_u, features.n_y) != (self.plant.n_u, self.plant.n_y):
+            raise ValueError("feature spec and plant disagree on the number of inputs/outputs")
+        self.spec, self.features, self.task, self.n_envs = spec, features, task, n_envs
+        self.rng = np.random.default_rng(seed)
+        self.setpoints = training_setpoints(self.plant, task) if setpoints is None else np.atleast_2d(setpoints)
+        self.u_min, self.u_max, self.du_max = limits_for(spec, task)
+        self.act_low, self.act_high = action_bounds(spec, task)
+        self.obs_dim = features.window * features.width
+        self.n_u, self.n_y = self.plant.n_u, self.plant.n_y
+        self.hist = BatchFeatures(features, n_envs)
+        self.y = np.zeros((n_envs, self.n_y))
+        self.y_sp = np.zeros((n_envs, self.n_y))
+        self.u_prev = np.zeros((n_envs, self.n_u))
+        self.t = np.zeros(n_envs, dtype=int)
+        self.hold = np.zeros(n_envs, dtype=int)
+        # Inverse of (I - A) times gain-scaled B: the state at rest for a given input.
+        self._rest = np.linalg.solve(np.eye(self.plant.n_x) - self.plant.A, self.plant.B * self.plant.gain)
+
+    def seed(self, seed: int) -> None:
+        self.rng = np.random.default_rng(seed)
+        self.plant.rng = np.random.default_rng(seed + 1)
+
+    def _sample_y0(self, n: int) -> np.ndarray:
+        if self.task.y0_mode == "grid":
+            return self.setpoints[self.rng.integers(0, len(self.setpoints), n)]
+        lo, hi = self.spec.y_min, self.spec.y_max
+        out = np.empty((n, self.n_y))
+        filled = 0
+        while filled < n:  # rejection sampling: only outputs the plant can rest at
+            cand = self.rng.uniform(lo, hi, size=(4 * (n - filled) + 8, self.n_y))
+            ok = reachable(self.plant, cand)
+            if self.task.max_sp_diff is not None and self.n_y > 1:
+                ok &= (cand.max(axis=1) - cand.min(axis=1)) <= self.task.max_sp_diff
+            cand = cand[ok][: n - filled]
+            out[filled:filled + len(cand)] = cand
+            filled += len(cand)
+        return out
+
+    def reset_done(self, mask: np.ndarray, y0: np.ndarray | None = None, y_sp: np.ndarray | None = None) -> np.ndarray:
+        """New episodes in the copies where ``mask``; returns every copy's observation."""
+        idx = np.flatnonzero(mask)
+        if idx.size:
+            n = idx.size
+            y0 = self._sample_y0(n) if y0 is None else np.broadcast_to(y0, (n, self.n_y))
+            sp = self.setpoints[self.rng.integers(0, len(self.setpoints), n)] if y_sp is None else \
+                np.broadcast_to(y_sp, (n, self.n_y))
+            u_rest = self.plant.steady_input(y0)
+            self.plant.x[idx] = u_rest @ self._rest.T
+            self.plant.u_rest[idx] = u_rest
+            y = self.plant.output()[idx]  # measured (noise included) like any sample
+            self.y[idx], self.y_sp[idx], self.u_prev[idx] = y, sp, u_rest
+            self.t[idx] = 0
+            self.hold[idx] = 0
+            self.hist.reset(idx, y, sp, u_rest)
+        return self.hist.flat()
+
+    def reset(self) -> np.ndarray:
+        return self.reset_done(np.ones(self.n_envs, bool))
+
+    def action_interval(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per-copy interval of effective actions at the present sample."""
+        return effective_action_bounds(self.u_prev, self.task.action_kind, self.u_min, self.u_max, self.du_max)
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        a = np.asarray(action, float).reshape(self.n_envs, self.n_u)
+        u = apply_action(a, self.u_prev, self.task.action_kind, self.u_min, self.u_max, self.du_max)
+        y = self.plant.step(u)
+        err = np.abs(y - self.y_sp)
+        inside = np.all(err <= self.task.eps, axis=1)
+        reward = np.where(inside, self.task.bonus, -err.sum(axis=1))
+        self.hold = np.where(inside, self.hold + 1, 0)
+        self.t += 1
+        terminated = self.hold >= self.task.hold_steps
+        truncated = ~terminated & (self.t >= self.task.episode_steps)
+        self.y, self.u_prev = y, u
+        self.hist.push(y, self.y_sp, u)
+        return self.hist.flat(), reward, terminated, truncated
+
+
+class TrackingEnv(gym.Env):
+    """One tracking episode at a time, as a ``gymnasium.Env`` (float32 observation and action)."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, plant: PlantSpec | str, features: FeatureSpec, task: TaskConfig, *, seed: int = 0,
+                 setpoints: np.ndarray | None = None, output_variance=None, input_variance=None) -> None:
+        super().__init__()
+        self.vec = TrackingVecEnv(plant, features, task, n_envs=1, seed=seed, setpoints=setpoints,
+                                  output_variance=output_variance, input_variance=input_variance)
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(self.vec.obs_dim,), dtype=np.float32)
+        self.action_space = gym.spaces.Box(self.vec.act_low.astype(np.float32), self.vec.act_high.astype(np.float32),
+                                           dtype=np.float32)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if seed is not None:
+            self.vec.seed(seed)
+        options = options or {}
+        obs = self.vec.reset_done(np.ones(1, bool), y0=options.get("y0"), y_sp=options.get("y_sp"))
+        return obs[0].astype(np.float32), self._info()
+
+    def step(self, action):
+        obs, r, term, trunc = self.vec.step(np.asarray(action, float))
+        return obs[0].astype(np.float32), float(r[0]), bool(term[0]), bool(trunc[0]), self._info()
+
+    def _info(self) -> dict:
+        v = self.vec
+        return {"y": v.y[0].copy(), "y_sp": v.y_sp[0].copy(), "u": v.u_prev[0].copy(), "t": int(v.t[0])}
+
+
+Policy = Callable[[np.ndarray], np.ndarray]  # (B, window, width) float32 -> (B, n_u) raw actions
+
+
+def closed_loop_batch(policy: Policy, plant: PlantSpec | str, features: FeatureSpec, kind: str,
+                      setpoints: np.ndarray, *, steps: int = 1000, y0=None, limits=None, seed: int = 0,
+                      output_variance=None, input_variance=None) -> dict[str, np.ndarray]:
+    """``neuroctl eval``'s run for many constant set points at once: from rest at ``y0``.
+
+    Same sample convention and limit rule as ``sim_bridge.closed_loop.run_closed_loop`` with
+    ``ControllerCore``; returns y, u (steps, M, n) and per-set-point OE/MSE (M, n_y).
+    """
+    spec = load_plant_spec(plant) if isinstance(plant, str) else plant
+    sps = np.atleast_2d(np.asarray(setpoints, float))
+    m = len(sps)
+    p = Plant(spec, batch=m, seed=seed, output_variance=output_variance, input_variance=input_variance)
+    u_min, u_max, du_max = limits if limits is not None else (spec.u_min, spec.u_max, spec.du_max)
+    y = p.reset(y0)
+    u_prev = p.u_rest.copy()
+    hist = BatchFeatures(features, m)
+    ys, us = np.empty((steps, m, p.n_y)), np.empty((steps, m, p.n_u))
+    for k in range(steps):
+        if k == 0:
+            hist.reset(np.arange(m), y, sps, u_prev)
+        else:
+            hist.push(y, sps, u_prev)
+        a = np.asarray(policy(hist.buf), float).reshape(m, p.n_u)
+        u = apply_action(a, u_prev, kind, u_min, u_max, du_max)
+        ys[k], us[k] = y, u
+        y = p.step(u)
+        u_prev = u
+    err = ys - sps[None]
+    tail = min(OE_TAIL, steps)
+    return {"y": ys, "u": us, "oe": np.mean(np.abs(err[-tail:]), axis=0), "mse": np.mean(err**2, axis=0)}
