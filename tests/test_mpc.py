@@ -90,8 +90,9 @@ def test_first_move_is_the_least_squares_optimum_of_the_simulated_cost():
     rng = np.random.default_rng(0)
     u_prev, y_meas, sp = np.array([7.0]), np.array([0.4]), np.array([1.5])
     mpc.reset(u_prev)
-    x = np.linalg.solve(np.eye(a.shape[0]) - a, b @ u_prev) + rng.normal(size=a.shape[0]) * 0.1
-    mpc._xhat[:] = x  # an observer state away from steady state
+    # An observer state away from steady state (xhat[k-1]; the MPC advances it to xhat[k]).
+    mpc._xprev[:] = np.linalg.solve(np.eye(a.shape[0]) - a, b @ u_prev) + rng.normal(size=a.shape[0]) * 0.1
+    x = mpc.observer_state()
     d = y_meas - c @ x
 
     def outputs(moves: np.ndarray) -> np.ndarray:

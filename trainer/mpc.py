@@ -150,10 +150,27 @@ class MPC:
         g_e = -2.0 * tw @ ones
         g_x = 2.0 * tw @ phi + g_e @ c                 # from -Phi xhat and from d = y - C xhat
         g_u = 2.0 * tw @ gam
-        self._gain = np.hstack([g_x, g_u, g_e])
+        self._gain = np.hstack([g_x, g_u, g_e])        # q = gain @ [xhat[k], u[k-1], y_sp - y]
+        # One matrix-vector product per step gives both the observer's state and q:
+        #   xhat[k] = A xhat[k-1] + B u[k-1],   q = G_x xhat[k] + G_u u[k-1] + G_e (y_sp - y),
+        # so with w = [xhat[k-1], u[k-1], y_sp[k] - y[k]]:  [q; xhat[k]] = H w.
+        n_dec = m * n_u
+        h = np.zeros((n_dec + n_x, n_x + n_u + n_y))
+        h[:n_dec, :n_x] = g_x @ a
+        h[:n_dec, n_x:n_x + n_u] = g_x @ b + g_u
+        h[:n_dec, n_x + n_u:] = g_e
+        h[n_dec:, :n_x] = a
+        h[n_dec:, n_x:n_x + n_u] = b
+        self._h = h
+        self._v = np.zeros(n_dec + n_x)
+        self._q, self._xnow = self._v[:n_dec], self._v[n_dec:]   # views: q and xhat[k]
+        self._w = np.zeros(n_x + n_u + n_y)
+        self._xprev = self._w[:n_x]                      # xhat[k-1]
+        self._uprev = self._w[n_x:n_x + n_u]             # u[k-1]
+        self._err = self._w[n_x + n_u:]                  # y_sp[k] - y[k]
         # Constraints: cumulative sums of moves (input bounds), then the moves themselves (rates).
         cum = np.kron(np.tril(np.ones((m, m))), np.eye(n_u))
-        a_con = np.vstack([cum, np.eye(m * n_u)])
+        a_con = np.vstack([cum, np.eye(n_dec)])
         # l and u are the two rows of one buffer, so the input-bound rows of both (the only
         # part that depends on u[k-1]) are rewritten by a single subtraction each step.
         self._lu = np.concatenate([
@@ -162,16 +179,10 @@ class MPC:
         ])
         self._l, self._u = self._lu[0], self._lu[1]
         self._lu_base = np.stack([np.tile(self.u_min, (m, 1)), np.tile(self.u_max, (m, 1))])
-        self._lu_in = self._lu[:, :m * n_u].reshape(2, m, n_u)   # a view into both rows
-        self._z = np.zeros(n_x + n_u + n_y)            # [xhat, u_prev, y_sp - y]
-        self._xu = self._z[:n_x + n_u]                  # view: [xhat, u_prev]
-        self._xhat = self._z[:n_x]
-        self._uprev = self._z[n_x:n_x + n_u]
-        self._err = self._z[n_x + n_u:]
-        self._ab = np.hstack([a, b])                    # xhat[k+1] = [A B] [xhat; u[k]]
-        self._q = self._gain @ self._z
-        self._xnext = np.zeros(n_x)
+        self._lu_in = self._lu[:, :n_dec].reshape(2, m, n_u)   # a view into both rows
         self._limits = (self.du_max.tolist(), self.u_min.tolist(), self.u_max.tolist())
+        self._one = n_u == 1
+        self._lim1 = (-float(self.du_max[0]), float(self.du_max[0]), float(self.u_min[0]), float(self.u_max[0]))
 
         self.solver = osqp.OSQP()
         self.solver.setup(
@@ -194,7 +205,9 @@ class MPC:
             self.setup()
         u0 = np.broadcast_to(np.asarray(u0, float), (self.n_u,))
         self._uprev[:] = u0
-        self._xhat[:] = np.linalg.solve(np.eye(self.n_x) - self.A, self.B @ u0)
+        self._up1 = float(u0[0])
+        # At rest xhat[k-1] = xhat[k] = the steady state of u0.
+        self._xprev[:] = np.linalg.solve(np.eye(self.n_x) - self.A, self.B @ u0)
         self.n_steps = self.n_failed = self.n_inaccurate = 0
 
     def update(self, y: ArrayLike, y_sp: ArrayLike, t: float = 0.0) -> np.ndarray:
@@ -202,7 +215,7 @@ class MPC:
         # Every array op below writes into a preallocated buffer: at a few tens of microseconds
         # per solve, numpy's allocation and dispatch would otherwise be a visible share.
         np.subtract(y_sp, y, out=self._err)
-        np.dot(self._gain, self._z, out=self._q)
+        np.dot(self._h, self._w, out=self._v)            # q and xhat[k]
         np.subtract(self._lu_base, self._uprev, out=self._lu_in)
         solver = self.solver
         solver.update(q=self._q, l=self._l, u=self._u)
@@ -210,10 +223,10 @@ class MPC:
         status = res.info.status_val
         self.n_steps += 1
         if status == self._solved:
-            dx = res.x[:self.n_u]
+            dx = res.x
         elif status in self._usable and np.all(np.isfinite(res.x)):
             self.n_inaccurate += 1
-            dx = res.x[:self.n_u]
+            dx = res.x
         else:
             # No usable answer (e.g. infeasible because the plant rests outside the bounds):
             # hold the last input, moved only into the bounds by the clip below.
@@ -223,18 +236,26 @@ class MPC:
         # The QP meets its constraints only to within eps; clip so the commanded input never
         # breaks a bound (evaluation counts violations with a 1e-9 tolerance).  Rate first, then
         # range: from an input inside the range, clipping to the range only shortens the move.
-        # Plain floats: for a handful of inputs this is several times cheaper than numpy calls.
-        u = np.array([
-            min(max(up + min(max(d, -dm), dm), lo), hi)
-            for up, d, dm, lo, hi in zip(self._uprev.tolist(), dx.tolist(), *self._limits)
-        ])
-        # Advance the open-loop observer with the input applied now.
+        # Plain floats: for a handful of inputs several times cheaper than numpy calls.
+        if self._one:
+            ndu, du, lo, hi = self._lim1
+            u1 = min(max(self._up1 + min(max(float(dx[0]), ndu), du), lo), hi)
+            self._up1 = u1
+            u = np.array((u1,))
+        else:
+            u = np.array([
+                min(max(up + min(max(d, -dm), dm), lo), hi)
+                for up, d, dm, lo, hi in zip(self._uprev.tolist(), dx[:self.n_u].tolist(), *self._limits)
+            ])
+        self._xprev[:] = self._xnow
         self._uprev[:] = u
-        np.dot(self._ab, self._xu, out=self._xnext)
-        self._xhat[:] = self._xnext
         return u
 
     # -- introspection ----------------------------------------------------------------------
+    def observer_state(self) -> np.ndarray:
+        """The model state the next prediction starts from, xhat[k] = A xhat[k-1] + B u[k-1]."""
+        return self.A @ self._xprev + self.B @ self._uprev
+
     def qp_vectors(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The ``q, l, u`` of the last solve (live buffers: copy them to keep them)."""
         return self._q, self._l, self._u
