@@ -1,6 +1,6 @@
 # neuroctl deploy file: the SISO plant's DDPG controller over CAN (SocketCAN).
 #
-#   sudo ip link set can0 up type can bitrate 500000
+#   sudo ip link set can0 up type can bitrate 500000 dbitrate 2000000 fd on   # CAN FD
 #   neuroctl run --config examples/deploy_siso_can.yaml --check
 #   neuroctl run --config examples/deploy_siso_can.yaml
 #
@@ -18,7 +18,10 @@ transport:
   kind: can
   interface: socketcan             # python-can interface; 'virtual' for a test without hardware
   channel: can0
-  node_id: 1                       # this loop's id on the bus: several loops share one bus
+  node_id: 1                       # frame IDs = the DBC's IDs + 16 * node_id: up to 64 loops per bus
+  # bitrate: 500000                # only where the interface sets it (not for socketcan)
+  # data_bitrate: 2000000          # CAN FD data phase
+  # bitrate_switch: true
 
 # Tighter input limits than the manifest's (optional; looser is an error).
 bounds:

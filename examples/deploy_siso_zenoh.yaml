@@ -19,9 +19,10 @@ plant: siso
 transport:
   kind: zenoh
   prefix: neuroctl/siso            # keys: neuroctl/siso/y, /u, /setpoint, /status
-  mode: client                     # connect to a router rather than discover peers
-  connect: [tcp/127.0.0.1:7447]    # the zenohd router(s); several devices share one
+  mode: client                     # connect to a zenohd router (docs/deploy.md, "Zenoh router")
+  connect: [tcp/127.0.0.1:7447]    # the router(s); several devices share one, each its own prefix
   multicast_scouting: false        # plant networks: no discovery by multicast
+  # Without a router: mode: peer and listen: [tcp/0.0.0.0:7447]; the plant gateway connects here.
 
 # Optional input limits, each only tighter than the manifest's (looser is an error).  Enforced at
 # one point after the model: the rate limit around the last input, then the bounds.

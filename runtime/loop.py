@@ -23,8 +23,9 @@ Timing modes (``timing.mode``):
   Jitter is the wake-up lateness against the tick's deadline (after skipping missed slots).
   ``u`` goes out with the tick number as seq, the wall clock as t; the core sees t = k * ts.
 - ``lockstep`` (deterministic software-in-the-loop): one step per new measurement; ``u`` answers
-  with the measurement's seq and t, and the core sees the measurement's t.  A measurement whose
-  seq does not increase is rejected (``y_seq``).  No sample is ever invented.
+  with the measurement's seq and t, and the core sees the measurement's t.  (Sequence order,
+  repeats and sender restarts are the transport's to check: it knows the sender's stream id.)
+  No sample is ever invented.
 
 Set points (``setpoint`` section): a message outside [min, max] (any element) or of the wrong
 length is rejected and counted (``setpoint_range``, ``setpoint_length``); the set point in force
@@ -50,7 +51,7 @@ the end; all plain JSON types):
     steps, model_steps, fallback_steps {reason: n}, fallback_entries, stale_periods,
     deadline_misses, jitter_us {last, mean, max} (periodic), last_step_us, max_step_us,
     rejected {transport: {...}, loop: {...}, core: {...}}, limited {rate, bounds}, received, sent,
-    u, y, setpoint, setpoint_target, uptime_s
+    link {lost, restarts, resent, send_errors} (or null), u, y, setpoint, setpoint_target, uptime_s
 """
 
 from __future__ import annotations
@@ -138,7 +139,6 @@ class ControlLoop:
         self._jitter_n = 0
         self.last_step_us = self.max_step_us = 0.0
         self._y: np.ndarray | None = None
-        self._y_seq: int | None = None
         self._y_t = 0.0
         self._y_wall = 0.0
         self._start_wall = time.monotonic()
@@ -260,9 +260,7 @@ class ControlLoop:
                 return self._reject("y_length")
             if not np.all(np.isfinite(values)):
                 return self._reject("y_nonfinite")
-            if self.cfg.timing.mode == "lockstep" and self._y_seq is not None and s.seq <= self._y_seq:
-                return self._reject("y_seq")
-            self._y, self._y_seq, self._y_t, self._y_wall = values, s.seq, s.t, now
+            self._y, self._y_t, self._y_wall = values, s.t, now
             return True
         if s.kind == "setpoint":
             why = self.setpoint.offer(values)
@@ -318,6 +316,7 @@ class ControlLoop:
         reason = "stale" if self.stale else core.fallback_reason
         sp, target = self.setpoint.in_force, self.setpoint.target
         tc = self.transport.counters
+        link = getattr(self.transport, "link", None)
         return {
             "format": STATUS_FORMAT,
             "model": core.manifest.name,
@@ -341,6 +340,8 @@ class ControlLoop:
             "limited": dict(c.limited),
             "received": tc.received,
             "sent": tc.sent,
+            # Zenoh and CAN transports also count gaps, sender restarts and lockstep resends.
+            "link": link.as_dict() if link is not None and hasattr(link, "as_dict") else None,
             "u": core.u.tolist(),
             "y": None if self._y is None else self._y.tolist(),
             "setpoint": None if sp is None else sp.tolist(),

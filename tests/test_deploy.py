@@ -9,7 +9,7 @@ import pytest
 import runtime_models as rm
 import yaml
 
-from runtime.deploy import load_deploy
+from runtime.deploy import load_deploy, make_transport
 from runtime.yamlconf import ConfigError
 
 
@@ -134,4 +134,11 @@ def test_the_shipped_examples_are_valid_deploy_files(tmp_path: Path, model: Path
     path.write_text(yaml.safe_dump(data))
     cfg = load_deploy(path)
     assert cfg.plant.name == "siso" and cfg.timing.ts == 1.0
-    assert cfg.transport.get_str("kind") in ("zenoh", "can")
+    transport = make_transport(cfg)  # the transport layer checks its section (builds, does not open)
+    assert transport.role == "controller" and type(transport).__name__ in ("ZenohTransport", "CanTransport")
+
+
+def test_transport_section_errors_come_from_the_transport_layer_with_the_deploy_file(tmp_path: Path, model: Path):
+    cfg = load_deploy(rm.write_deploy(tmp_path, model, transport={"kind": "zenoh", "conect": ["tcp/1.2.3.4:7447"]}))
+    with pytest.raises(ConfigError, match=r"deploy.yaml: key 'transport.conect'.*no such key"):
+        make_transport(cfg)

@@ -114,7 +114,7 @@ def test_lockstep_reproduces_the_offline_closed_loop_exactly(tmp_path: Path, inc
     assert final["u"] == [us[-1]] and final["setpoint"] == [5.0]
 
 
-def test_lockstep_rejects_old_sequence_numbers_and_bad_setpoints(tmp_path: Path, incremental_model: Path):
+def test_lockstep_rejects_bad_measurements_and_setpoints(tmp_path: Path, incremental_model: Path):
     cfg = load_deploy(rm.write_deploy(tmp_path, incremental_model,
                                       setpoint={"min": [0.0], "max": [8.0], "max_rate": [0.5]},
                                       timing={"mode": "lockstep", "ts": 1.0, "max_steps": 4}))
@@ -126,14 +126,15 @@ def test_lockstep_rejects_old_sequence_numbers_and_bad_setpoints(tmp_path: Path,
     plant_end.send("u", 0, 0.0, np.array([1.0]))               # a controller does not take u
     plant_end.send("y", 5, 0.0, np.array([0.0]))
     assert wait_u(plant_end).seq == 5
-    plant_end.send("y", 5, 1.0, np.array([0.0]))               # replayed: rejected, not answered
+    plant_end.send("y", 6, 1.0, np.array([np.nan]))            # not finite: rejected, not answered
+    plant_end.send("y", 7, 1.0, np.array([0.0, 1.0]))          # wrong length: rejected, not answered
     plant_end.send("setpoint", 3, 1.0, np.array([4.0]))        # accepted, ramps at 0.5 per sample
-    for k in range(6, 9):
+    for k in range(8, 11):
         plant_end.send("y", k, float(k), np.array([0.0]))
-        assert wait_u(plant_end).seq == k
+        assert wait_u(plant_end).seq == k                      # nothing answered the rejected ones
     th.join(5)
     assert final["rejected"]["loop"] == {"setpoint_range": 1, "setpoint_length": 1, "unexpected_kind": 1,
-                                         "y_seq": 1}
+                                         "y_nonfinite": 1, "y_length": 1}
     assert final["setpoint_target"] == [4.0] and final["setpoint"] == [3.5]  # 2 -> 2.5 -> 3 -> 3.5
     assert final["steps"] == 4
 

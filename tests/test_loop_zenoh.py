@@ -1,0 +1,176 @@
+"""The loop over the real Zenoh transport on loopback (no multicast scouting), in-process and as
+'neuroctl run' in a subprocess stopped by SIGTERM."""
+
+from __future__ import annotations
+
+import json
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import uuid
+from pathlib import Path
+
+import numpy as np
+import pytest
+import runtime_models as rm
+
+from runtime.controller import ControllerCore
+from runtime.deploy import load_deploy
+from runtime.loop import build_loop
+from runtime.transport.zenoh_transport import ZenohTransport
+from sim_bridge.closed_loop import run_closed_loop, setpoint_schedule
+from sim_bridge.plant import Plant
+from sim_bridge.plant_spec import load_plant_spec
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def free_endpoint() -> str:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
+
+
+def zenoh_section(endpoint: str) -> tuple[dict, str]:
+    prefix = f"neuroctl-test/{uuid.uuid4().hex[:8]}"
+    return {"kind": "zenoh", "prefix": prefix, "mode": "peer", "listen": [endpoint],
+            "multicast_scouting": False}, prefix
+
+
+def exchange(plant_tx: ZenohTransport, k: int, y: np.ndarray, timeout: float = 10.0):
+    """Send y[k] and wait for the u that answers it (re-sending y if a sample went missing)."""
+    for _ in range(3):
+        plant_tx.send("y", k, float(k), y)
+        s = plant_tx.recv(timeout / 3)
+        if s is not None:
+            return s
+    raise AssertionError(f"no answer to y[{k}]")
+
+
+@pytest.fixture
+def model(tmp_path: Path) -> Path:
+    return rm.copy_model(rm.incremental(0.5), tmp_path / "models")
+
+
+def test_lockstep_over_zenoh_reproduces_the_offline_closed_loop(tmp_path: Path, model: Path):
+    steps = 40
+    endpoint = free_endpoint()
+    section, prefix = zenoh_section(endpoint)
+    cfg = load_deploy(rm.write_deploy(tmp_path, model, transport=section, bounds={"du_max": [4.0]},
+                                      setpoint={"initial": [5.0]},
+                                      timing={"mode": "lockstep", "ts": 1.0, "max_steps": steps}))
+    loop = build_loop(cfg)
+    final: dict = {}
+    th = threading.Thread(target=lambda: final.update(loop.run()), daemon=True)
+    th.start()
+    plant_tx = ZenohTransport("plant", prefix, 1, 1, connect=[endpoint])
+    plant_tx.open()
+    try:
+        assert plant_tx.wait_for_subscribers("y", 20.0), "the controller never subscribed"
+        plant = Plant(load_plant_spec("siso"))
+        y = plant.reset()[0]
+        us = []
+        for k in range(steps):
+            s = exchange(plant_tx, k, y)
+            assert (s.kind, s.seq, s.t) == ("u", k, float(k))
+            us.append(float(s.values[0]))
+            y = plant.step(s.values)[0]
+        th.join(10)
+    finally:
+        plant_tx.close()
+    assert not th.is_alive()
+    offline = ControllerCore.from_manifest(model, limits=cfg.limits)
+    traj = run_closed_loop(Plant(load_plant_spec("siso")), offline, setpoint_schedule(5.0, steps, 1))
+    assert us == traj.u[:, 0].tolist()  # float64 on the wire: not one bit lost
+    assert final["steps"] == steps and final["model_steps"] == steps
+    assert final["rejected"]["transport"] == {} and final["link"]["lost"] == 0
+
+
+def test_neuroctl_run_over_zenoh_takes_setpoints_publishes_status_and_stops_on_sigterm(tmp_path: Path, model: Path):
+    endpoint = free_endpoint()
+    section, prefix = zenoh_section(endpoint)
+    deploy = rm.write_deploy(tmp_path, model, transport=section, status={"period_s": 1.0},
+                             setpoint={"min": [0.0], "max": [8.0]}, fallback={"stale_timeout_s": 2000.0},
+                             timing={"mode": "lockstep", "ts": 1.0, "time_scale": 0.01})
+    check = subprocess.run([sys.executable, "-m", "neuroctl", "run", "--config", str(deploy), "--check"],
+                           capture_output=True, text=True, timeout=60, cwd=ROOT)
+    assert check.returncode == 0, check.stderr
+    assert "ok:" in check.stdout and "ZenohTransport (not opened)" in check.stdout
+
+    proc = subprocess.Popen([sys.executable, "-m", "neuroctl", "run", "--config", str(deploy), "--print-status"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    plant_tx = ZenohTransport("plant", prefix, 1, 1, connect=[endpoint])
+    operator = ZenohTransport("operator", prefix, 1, 1, connect=[endpoint])
+    try:
+        plant_tx.open()
+        operator.open()
+        assert plant_tx.wait_for_subscribers("y", 30.0), "neuroctl run never subscribed"
+        assert operator.wait_for_subscribers("setpoint", 10.0)
+        operator.send("setpoint", 0, 0.0, np.array([9.0]))  # outside [0, 8]: rejected
+        operator.send("setpoint", 1, 0.0, np.array([4.0]))
+        status = operator.recv_status(10.0)
+        while status is not None and status["setpoint"] != [4.0]:
+            status = operator.recv_status(10.0)
+        assert status is not None and status["format"] == "neuroctl.status/1"
+        y = np.array([1.0])
+        answers = [exchange(plant_tx, k, y) for k in range(5)]
+        assert [a.seq for a in answers] == list(range(5))
+        # du = 0.5 * (4 - 1) = 1.5 per sample from initial_u 0, well inside the manifest's bounds
+        assert [a.values[0] for a in answers] == pytest.approx([1.5, 3.0, 4.5, 6.0, 7.5])
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=20)
+    finally:
+        plant_tx.close()
+        operator.close()
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, err
+    assert "SIGTERM, stopping" in err
+    final = json.loads(out.strip().splitlines()[-1])
+    assert final["steps"] == 5 and final["mode"] == "model" and final["setpoint"] == [4.0]
+    assert final["rejected"]["loop"] == {"setpoint_range": 1}
+
+
+def test_periodic_over_zenoh_ticks_and_answers_an_asynchronous_plant(tmp_path: Path, model: Path):
+    endpoint = free_endpoint()
+    section, prefix = zenoh_section(endpoint)
+    steps = 60
+    cfg = load_deploy(rm.write_deploy(tmp_path, model, transport=section, bounds={"du_max": [1.0]},
+                                      setpoint={"initial": [5.0]}, fallback={"stale_timeout_s": 5.0},
+                                      timing={"mode": "periodic", "ts": 1.0, "time_scale": 0.01}))
+    loop = build_loop(cfg)
+    plant_tx = ZenohTransport("plant", prefix, 1, 1, connect=[endpoint])
+    stop, received = threading.Event(), []
+
+    def plant_thread() -> None:
+        plant = Plant(load_plant_spec("siso"))
+        y, u, k = plant.reset()[0], np.zeros(1), 0
+        while not stop.is_set():
+            s = plant_tx.recv(0.01)  # the plant's own 10 ms clock, not synchronised with the loop's
+            if s is not None:
+                received.append((s.seq, float(s.values[0])))
+                u = s.values
+            plant_tx.send("y", k, float(k), y)
+            y, k = plant.step(u)[0], k + 1
+
+    plant_tx.open()
+    try:
+        th = threading.Thread(target=plant_thread, daemon=True)
+        th.start()
+        final = loop.run(max_steps=steps)
+        stop.set()
+        th.join(5)
+    finally:
+        plant_tx.close()
+    assert final["steps"] == steps and final["timing"] == "periodic"
+    # Ticks before the link is up (run() opens the session) hold initial_u, "no_measurement" and then
+    # "stale"; once the model has taken over it never falls back again (one fallback entry in all).
+    assert final["fallback_entries"] <= 1 and final["model_steps"] >= steps // 3
+    assert final["model_steps"] + sum(final["fallback_steps"].values()) == steps
+    seqs = [s for s, _ in received]
+    assert seqs == sorted(seqs) and len(seqs) >= final["model_steps"] - 2
+    us = [u for _, u in received]
+    assert np.all(np.abs(np.diff(np.r_[0.0, us])) <= 1.0 + 1e-12)  # rate limit over the wire
+    assert final["rejected"]["transport"] == {}
