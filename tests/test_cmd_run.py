@@ -64,3 +64,14 @@ def test_bad_deploy_file_is_one_line_and_exit_2(tmp_path: Path):
     assert out.returncode == 2
     lines = out.stderr.strip().splitlines()
     assert len(lines) == 1 and "bounds.u_max" in lines[0] and "may only tighten" in lines[0], out.stderr
+
+
+def test_check_through_the_real_cli_without_heavy_packages(tmp_path: Path):
+    model = rm.copy_model(rm.proportional(), tmp_path)
+    deploy = rm.write_deploy(tmp_path, model, transport={"kind": "zenoh", "listen": ["tcp/127.0.0.1:7447"]})
+    out = run_py("from neuroctl.cli import main\n"
+                 f"rc = main(['run', '--config', {str(deploy)!r}, '--check'])\n"
+                 "print('rc', rc, sorted(m for m in sys.modules if m.split('.')[0] in ('torch', 'scipy', 'control')))")
+    assert out.returncode == 0, out.stderr
+    assert "sha256" in out.stdout and "verified" in out.stdout and "ZenohTransport (not opened)" in out.stdout
+    assert out.stdout.strip().endswith("rc 0 []")
