@@ -17,8 +17,11 @@ we changed, and why (docs/imitation.md measures each point):
    ``[u[j-1] - u[k-1], y[j] - y[k], y_sp[j] - y_sp[k], y_sp[j] - y[j]]``: the same numbers at
    SP 2 and at SP 10 once the loop is at rest.  The NN branch reads the present output and target
    as the error and their last changes: ``[e[k], y[k] - y[k-1], y_sp[k] - y_sp[k-1]]``.
-3. **Rest maps to zero.**  The output is ``g(z) - g(0)``: at rest on the set point every feature
-   is 0, so du is exactly 0 there (no drift from a bias), and the ONNX graph carries this too.
+3. **Rest maps to zero.**  No layer has a bias, and every activation maps 0 to 0 (an LSTM with
+   zero input, zero bias and zero initial state outputs exactly 0; tanh(0) = 0).  At rest on the
+   set point every feature is 0, so du is exactly 0 there, in floating point, in torch and ONNX
+   alike: no bias can make the loop drift or settle off the set point.  (Subtracting g(0) from
+   g(z) instead left a 5e-7 residue from batch-size-dependent kernels.)
 4. **A linear path** (the normalised feature window itself) is a third input of the combining
    layer, initialised by ridge regression on the training data before gradient training.  Near
    its operating point the MPC teacher is a linear law (its constraints are inactive on this
@@ -61,20 +64,20 @@ class LSTMSNNPolicy(nn.Module):
         self.register_buffer("a_std", torch.ones(n_u))
         # LSTM branch: past actions and outputs over the window (the paper's "trend of the past
         # control actions").  Two single-layer LSTMs because the layers have different widths.
-        self.lstm1 = nn.LSTM(n_feat, lstm_hidden[0], batch_first=True)
-        self.lstm2 = nn.LSTM(lstm_hidden[0], lstm_hidden[1], batch_first=True)
+        # bias=False everywhere: zero features in, exactly zero out (docstring, point 3).
+        self.lstm1 = nn.LSTM(n_feat, lstm_hidden[0], batch_first=True, bias=False)
+        self.lstm2 = nn.LSTM(lstm_hidden[0], lstm_hidden[1], batch_first=True, bias=False)
         # NN branch: present output and target.
-        self.nn = nn.Sequential(nn.Linear(n_now, nn_hidden[0]), nn.Tanh(),
-                                nn.Linear(nn_hidden[0], nn_hidden[1]), nn.Tanh())
+        self.nn = nn.Sequential(nn.Linear(n_now, nn_hidden[0], bias=False), nn.Tanh(),
+                                nn.Linear(nn_hidden[0], nn_hidden[1], bias=False), nn.Tanh())
         # Learned combination: one linear layer over [LSTM branch, NN branch, linear path], held
         # as two blocks of its weight matrix so that the linear-path block, which starts at its
         # ridge-regression optimum, can be given a smaller learning rate (LINEAR_PATH_LR_SCALE).
         self.n_lin = window * n_feat
-        self.combine = nn.Linear(lstm_hidden[1] + nn_hidden[1], n_u)
+        self.combine = nn.Linear(lstm_hidden[1] + nn_hidden[1], n_u, bias=False)
         self.linear_path = nn.Linear(self.n_lin, n_u, bias=False)
         with torch.no_grad():  # start from the linear path alone; init_linear_path sets it
             self.combine.weight.zero_()
-            self.combine.bias.zero_()
             self.linear_path.weight.zero_()
 
     # -- features ---------------------------------------------------------------------------
@@ -86,7 +89,7 @@ class LSTMSNNPolicy(nn.Module):
         now = torch.cat([sp[:, -1] - y[:, -1], y[:, -1] - y[:, -2], sp[:, -1] - sp[:, -2]], dim=-1)
         return seq, now
 
-    def _g(self, z: torch.Tensor, now: torch.Tensor) -> torch.Tensor:
+    def _branches(self, z: torch.Tensor, now: torch.Tensor) -> torch.Tensor:
         h, _ = self.lstm1(z)
         h, _ = self.lstm2(h)
         branches = torch.cat([h[:, -1, :], self.nn(now)], dim=-1)
@@ -94,11 +97,7 @@ class LSTMSNNPolicy(nn.Module):
 
     def forward_normalised(self, x: torch.Tensor) -> torch.Tensor:
         seq, now = self.features(x)
-        z, now = seq / self.z_std, now / self.now_std
-        # g(z) - g(0): du is exactly zero at rest on the set point (all features zero), so the
-        # only resting point of the loop is zero error: integral action (docstring, point 3).
-        rest = self._g(torch.zeros_like(z[:1]), torch.zeros_like(now[:1]))
-        return self._g(z, now) - rest
+        return self._branches(seq / self.z_std, now / self.now_std)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """(batch, W, width) window in engineering units -> (batch, n_u) du[k]."""

@@ -12,7 +12,6 @@ from __future__ import annotations
 import copy
 import json
 import time
-import zipfile
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from types import ModuleType
@@ -44,7 +43,7 @@ class Hyperparameters:
     grad_clip: float = 1.0
     val_fraction: float = 0.1      # the last 10 % of every data set (contiguous: no leakage of
                                    # neighbouring, nearly identical windows into validation)
-    patience: int = 3              # epochs without a validation improvement before stopping
+    patience: int = 2              # epochs without a validation improvement before stopping
     min_rel_improvement: float = 1e-3
     seed: int = 0
     window: int = 5
@@ -57,8 +56,10 @@ class Hyperparameters:
     @classmethod
     def for_arch(cls, arch: str, **overrides) -> Hyperparameters:
         """The defaults of one architecture: the baselines train as the paper's, plain MSE."""
-        base = {"lstmsnn": {"window": 5, "sample_weighting": "action2"},
-                "nn": {"window": 1}, "lstm": {"window": 5}}[arch]
+        # Epoch budgets keep the three trainings of exported_models/reproduce_imitation.sh within
+        # about 3 minutes on 2 CPU cores; the loss curves (PNG beside each model) show the plateau.
+        base = {"lstmsnn": {"window": 5, "sample_weighting": "action2", "epochs": 6},
+                "nn": {"window": 1, "epochs": 20}, "lstm": {"window": 5, "epochs": 8}}[arch]
         return cls(**{**base, **{k: v for k, v in overrides.items() if v is not None}})
 
 
@@ -80,50 +81,17 @@ class Run:
 
 
 # -- data ---------------------------------------------------------------------------------------
-def _read_dataset(path: Path, plant: PlantSpec) -> Run:
-    """Read one ``neuroctl mpc-data`` file; every way it can be unusable becomes a UserError."""
-    if not path.is_file():
-        raise UserError(f"data set {path}: no such file")
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            missing = [k for k in ("u", "y", "y_sp", "u_init", "meta") if k not in z.files]
-            if missing:
-                raise UserError(f"data set {path}: not a 'neuroctl mpc-data' file (missing arrays {missing})")
-            arrays = {k: np.asarray(z[k]) for k in ("u", "y", "y_sp", "u_init")}
-            meta_raw = z["meta"]
-    except UserError:
-        raise
-    except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError) as exc:
-        raise UserError(f"data set {path}: unreadable or truncated .npz file ({type(exc).__name__}: {exc})") from None
-    try:
-        meta = json.loads(str(meta_raw.item() if meta_raw.ndim == 0 else meta_raw))
-        if not isinstance(meta, dict):
-            raise ValueError("not an object")
-    except ValueError as exc:
-        raise UserError(f"data set {path}: its 'meta' entry is not a JSON object ({exc})") from None
+def _read_dataset(path: str, plant: PlantSpec) -> Run:
+    """One ``neuroctl mpc-data`` file, checked by ``trainer.mpc_data.load_dataset``: a missing,
+    truncated or foreign file, or one made on another plant, is a UserError naming the file."""
+    from trainer.mpc_data import load_dataset
 
-    data_plant = meta.get("plant")
-    if isinstance(data_plant, dict):
-        data_plant = data_plant.get("name")
-    if data_plant != plant.name:
-        raise UserError(f"data set {path} was made for plant {data_plant!r}, not {plant.name!r}; "
-                        f"make one with: neuroctl mpc-data --plant {plant.name} ...")
-    # (T,) is accepted for a SISO plant as well as (T, n).
-    u, y, y_sp = (a.reshape(len(a), -1).astype(float) if a.ndim in (1, 2) else a
-                  for a in (arrays["u"], arrays["y"], arrays["y_sp"]))
-    u_init = arrays["u_init"].reshape(-1).astype(float)
-    if (u.ndim != 2 or y.ndim != 2 or y_sp.ndim != 2 or u.shape[1] != plant.n_u or y.shape[1] != plant.n_y
-            or y_sp.shape != y.shape or u.shape[0] != y.shape[0] or u_init.shape != (plant.n_u,)):
-        raise UserError(f"data set {path}: array shapes u{arrays['u'].shape} y{arrays['y'].shape} "
-                        f"y_sp{arrays['y_sp'].shape} u_init{arrays['u_init'].shape} do not fit plant "
-                        f"{plant.name} (n_u={plant.n_u}, n_y={plant.n_y})")
-    if not all(np.all(np.isfinite(a)) for a in (u, y, y_sp, u_init)):
-        raise UserError(f"data set {path}: contains NaN or infinite values")
-    return Run(str(path), sha256_file(path), u, y, y_sp, u_init, meta)
+    ds = load_dataset(path, plant=plant)
+    return Run(str(path), sha256_file(path), ds.u, ds.y, ds.y_sp, ds.u_init, ds.meta)
 
 
 def load_runs(paths: list[str], plant: PlantSpec, window: int, val_fraction: float) -> list[Run]:
-    runs = [_read_dataset(Path(p), plant) for p in paths]
+    runs = [_read_dataset(p, plant) for p in paths]
     for r in runs:
         # The validation tail and the training head must each hold at least one full window.
         need = max(window, int(np.ceil(window / val_fraction)))
@@ -240,17 +208,22 @@ def fit(policy: torch.nn.Module, x_t: np.ndarray, a_t: np.ndarray, x_v: np.ndarr
             "best_val_loss": best_val}
 
 
-def plot_losses(history: dict, path: Path, title: str) -> None:
+LOSS_TEXT = {"none": "MSE on normalised actions",
+             "action2": "weighted MSE on normalised actions, weight 1 + (a / rms(a))^2"}
+
+
+def plot_losses(history: dict, path: Path, title: str, ylabel: str) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6, 3.6))
-    ax.semilogy(history["epoch"], history["train"], "o-", ms=3, label="training (mean over the epoch)")
+    ax.semilogy(history["epoch"], history["train"], "o-", ms=3,
+                label="training (epoch 0: at the start; then mean over the epoch)")
     ax.semilogy(history["epoch"], history["val"], "s-", ms=3, label="validation (end of epoch)")
     ax.set_xlabel("epoch (0: before training)")
-    ax.set_ylabel("MSE, normalised action units")
+    ax.set_ylabel(ylabel, fontsize=8)
     ax.set_title(title, fontsize=10)
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
@@ -300,7 +273,7 @@ def train_imitation(arch: str, plant_name: str, data: list[str], out: str, hp: H
     metrics = {
         "validation_mse_action_units": val_mse.tolist(),  # u^2 for absolute, du^2 for increment
         "validation_rmse_action_units": np.sqrt(val_mse).tolist(),
-        "validation_loss_normalised": result["best_val_loss"],
+        "validation_loss": result["best_val_loss"],  # the training loss (see hyperparameters.loss)
         "best_epoch": result["best_epoch"],
         "epochs_run": result["epochs_run"],
         "train_windows": int(len(x_t)),
@@ -311,13 +284,15 @@ def train_imitation(arch: str, plant_name: str, data: list[str], out: str, hp: H
     out_path = Path(out)
     out_path.parent.mkdir(parents=True, exist_ok=True)
     plot_losses(result["history"], loss_plot_path(out_path),
-                f"{arch} on {plant.name}: {len(x_t)} training windows, best epoch {result['best_epoch']}")
+                f"{arch} on {plant.name}: {len(x_t)} training windows, best epoch {result['best_epoch']}",
+                LOSS_TEXT[hp.sample_weighting])
     record = ExportRecord(
         algorithm="imitation", command=command, seed=hp.seed, duration_s=round(duration, 2),
         device=str(device), arch=arch,
         datasets=[{"file": r.file, "sha256": r.sha256, "samples": r.samples,
                    **({"profile": r.meta["profile"]} if "profile" in r.meta else {})} for r in runs],
-        hyperparameters={**asdict(hp), "optimizer": "Adam", "loss": "MSE on normalised actions",
+        hyperparameters={**asdict(hp), "optimizer": "Adam", "loss": LOSS_TEXT[hp.sample_weighting],
+                         "torch": torch.__version__, "torch_threads": torch.get_num_threads(),
                          "action_target": "u[k]" if mod.ACTION_KIND == "absolute" else "u[k] - u[k-1]"},
         metrics=metrics,
     )

@@ -1,0 +1,168 @@
+"""Imitation learning: export parity, tiny real trainings through the CLI, and the data errors.
+
+Real files throughout: data sets are made by the real MPC teacher through ``neuroctl mpc-data``,
+models are exported through ``trainer.export`` and run by the runtime's ``ControllerCore`` under
+onnxruntime.  Budgets are tiny (one or two epochs on 2,000 samples).
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+pytest.importorskip("onnxruntime")
+pytest.importorskip("osqp")
+
+from neuroctl.cli import main as cli  # noqa: E402
+from runtime.controller import ControllerCore  # noqa: E402
+from runtime.features import FeatureSpec  # noqa: E402
+from sim_bridge.closed_loop import run_closed_loop, run_metrics, setpoint_schedule  # noqa: E402
+from sim_bridge.plant import Plant  # noqa: E402
+from sim_bridge.plant_spec import load_plant_spec  # noqa: E402
+from trainer.export import ExportRecord, export_policy, sha256_file  # noqa: E402
+from trainer.imitation.train import ARCHS  # noqa: E402
+
+PLANT = "paper_machine"
+
+
+def _random_windows(rng: np.random.Generator, n: int, window: int) -> np.ndarray:
+    """[u_prev, y, y_sp] windows over the whole operating range (u up to 80 for SP 10)."""
+    level = rng.uniform(-10, 10, size=(n, 1, 1))
+    base = np.concatenate([8 * level, level, level + rng.uniform(-3, 3, size=(n, 1, 1))], axis=-1)
+    return (base + rng.normal(scale=[2.0, 0.3, 0.1], size=(n, window, 3))).astype(np.float32)
+
+
+@pytest.fixture(scope="module")
+def spec():
+    return load_plant_spec(PLANT)
+
+
+@pytest.fixture(scope="module")
+def mpc_data(tmp_path_factory) -> str:
+    """2,000 closed-loop samples of the real MPC teacher (jumps in the published [-3, 3] band)."""
+    path = tmp_path_factory.mktemp("data") / "pm_jump.npz"
+    rc = cli(["mpc-data", "--plant", PLANT, "--profile", "jump", "--samples", "2000", "--seed", "3",
+              "--out", str(path), "--quiet"])
+    assert rc == 0
+    return str(path)
+
+
+@pytest.mark.parametrize("arch", sorted(ARCHS))
+def test_export_parity_torch_vs_onnxruntime(arch, spec, tmp_path):
+    import onnxruntime as ort
+
+    mod = ARCHS[arch]
+    torch.manual_seed(0)
+    rng = np.random.default_rng(0)
+    policy = mod.build(1, 1, mod.WINDOW)
+    fit = _random_windows(rng, 4096, mod.WINDOW)
+    actions = rng.normal(size=(4096, 1)) * 3.0
+    policy.fit_normalisation(fit, actions)
+    if hasattr(policy, "init_linear_path"):
+        policy.init_linear_path(fit, actions)
+    features = FeatureSpec(signals=mod.SIGNALS, window=mod.WINDOW, n_u=1, n_y=1)
+    out = tmp_path / f"{arch}.onnx"
+    export_policy(policy, out, plant=spec, features=features, action_kind=mod.ACTION_KIND,
+                  record=ExportRecord(algorithm="imitation", command="test", seed=0, duration_s=0.0, arch=arch),
+                  normalisation=policy.describe_normalisation())
+    x = _random_windows(np.random.default_rng(1), 512, mod.WINDOW)
+    opts = ort.SessionOptions()
+    opts.intra_op_num_threads = 1
+    got = ort.InferenceSession(str(out), opts, providers=["CPUExecutionProvider"]).run(None, {"features": x})[0]
+    with torch.no_grad():
+        want = policy(torch.from_numpy(x)).numpy()
+    assert got.shape == (512, 1)
+    assert np.max(np.abs(got - want) / (1 + np.abs(want))) <= 1e-5
+
+
+def test_lstmsnn_rests_exactly_on_any_set_point_and_only_there():
+    """Integral action by construction: du = 0 at rest with zero error, whatever the level; not elsewhere."""
+    torch.manual_seed(0)
+    policy = ARCHS["lstmsnn"].build(1, 1)
+    with torch.no_grad():
+        for p in policy.parameters():  # random, non-trivial weights everywhere
+            p.normal_(0, 0.5)
+        at_rest = torch.tensor([[[8 * lv, lv, lv]] * 5 for lv in (-3.0, 0.0, 2.0, 10.0)])
+        assert torch.all(policy(at_rest) == 0)
+        offset = torch.tensor([[[80.0, 9.5, 10.0]] * 5])  # at rest but 0.5 below the set point
+        assert torch.all(policy(offset) != 0)
+
+
+def _train(arch: str, data: list[str], out, *extra: str) -> int:
+    return cli(["train", "imitation", "--arch", arch, "--plant", PLANT, "--data", *data, "--out", str(out),
+                "--epochs", "1", *extra])
+
+
+@pytest.mark.parametrize("arch", ["lstmsnn", "nn", "lstm"])
+def test_tiny_training_via_cli_gives_a_model_the_runtime_runs(arch, mpc_data, spec, tmp_path):
+    out = tmp_path / f"pm_{arch}.onnx"
+    assert _train(arch, [mpc_data], out, "--seed", "1") == 0
+    mpath = tmp_path / f"pm_{arch}.manifest.json"
+    assert (tmp_path / f"pm_{arch}.loss.png").stat().st_size > 1000
+    manifest = json.loads(mpath.read_text())
+    tr = manifest["training"]
+    assert tr["arch"] == arch and tr["seed"] == 1 and tr["duration_s"] > 0
+    assert tr["datasets"] == [{"file": mpc_data, "sha256": sha256_file(mpc_data), "samples": 2000, "profile": "jump"}]
+    assert tr["command"].startswith(f"neuroctl train imitation --arch {arch} --plant {PLANT} --data ")
+    assert tr["metrics"]["validation_windows"] == 200 and tr["metrics"]["epochs_run"] == 1
+    assert manifest["action"]["kind"] == ("increment" if arch == "lstmsnn" else "absolute")
+
+    core = ControllerCore.from_manifest(out, plant_spec=spec)
+    plant = Plant(spec)
+    traj = run_closed_loop(plant, core, setpoint_schedule(2.0, 150, 1))
+    m = run_metrics(traj, spec.u_min, spec.u_max, spec.du_max)
+    assert np.all(np.isfinite(traj.u)) and m["bound_violations"] == 0
+    assert core.counters.model_steps == 150
+    if arch == "lstmsnn":
+        # Even on this budget the structure shows: SP 5 lies outside the data (|SP| <= 3) and the
+        # plant gain is 20 % off, yet the output settles on the set point.
+        for gain in (1.0, 0.8, 1.2):
+            traj = run_closed_loop(Plant(spec, gain_scale=gain), core, setpoint_schedule(5.0, 300, 1))
+            assert run_metrics(traj, spec.u_min, spec.u_max, spec.du_max)["oe"][0] < 0.02
+
+
+def test_truncated_data_file_is_a_clear_error(mpc_data, tmp_path, capsys):
+    bad = tmp_path / "cut.npz"
+    raw = open(mpc_data, "rb").read()
+    bad.write_bytes(raw[: len(raw) // 2])
+    assert _train("nn", [str(bad)], tmp_path / "m.onnx") == 2
+    err = capsys.readouterr().err
+    assert "cut.npz" in err and "truncated" in err and "Traceback" not in err
+    assert not (tmp_path / "m.onnx").exists()
+
+
+def test_data_of_another_plant_is_a_clear_error(tmp_path, capsys):
+    other = tmp_path / "siso.npz"
+    assert cli(["mpc-data", "--plant", "siso", "--profile", "jump", "--samples", "200", "--out", str(other),
+                "--quiet"]) == 0
+    capsys.readouterr()
+    assert _train("lstmsnn", [str(other)], tmp_path / "m.onnx") == 2
+    err = capsys.readouterr().err
+    assert "siso" in err and PLANT in err and "Traceback" not in err
+
+
+def test_window_longer_than_data_is_a_clear_error(mpc_data, tmp_path, capsys):
+    short = tmp_path / "short.npz"
+    assert cli(["mpc-data", "--plant", PLANT, "--profile", "jump", "--samples", "3", "--out", str(short),
+                "--quiet"]) == 0
+    capsys.readouterr()
+    # The good file first: every file is checked, not only the first.
+    assert _train("lstm", [mpc_data, str(short)], tmp_path / "m.onnx", "--window", "5") == 2
+    err = capsys.readouterr().err
+    assert "short.npz" in err and "3 samples" in err and "window of 5" in err and "Traceback" not in err
+
+
+def test_not_an_mpc_data_file_is_a_clear_error(tmp_path, capsys):
+    other = tmp_path / "random.npz"
+    np.savez(other, x=np.zeros(3))
+    assert _train("nn", [str(other)], tmp_path / "m.onnx") == 2
+    err = capsys.readouterr().err
+    assert "random.npz" in err and "Traceback" not in err
+    missing = tmp_path / "nope.npz"
+    assert _train("nn", [str(missing)], tmp_path / "m.onnx") == 2
+    assert "nope.npz" in capsys.readouterr().err
+    shutil.rmtree(tmp_path, ignore_errors=True)
