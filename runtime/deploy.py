@@ -23,6 +23,7 @@ expected.  Relative paths are relative to the deploy file's folder.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -163,7 +164,8 @@ def make_transport(cfg: DeployConfig) -> Transport:
 
 def _relative(base: Path, value: str) -> Path:
     p = Path(value).expanduser()
-    return p if p.is_absolute() else base / p
+    # normpath: messages show examples/../models/x.onnx as models/x.onnx (no symlinks resolved).
+    return p if p.is_absolute() else Path(os.path.normpath(base / p))
 
 
 def _plant(top: Section, base: Path) -> PlantSpec | None:
