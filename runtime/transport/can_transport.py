@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from runtime.transport.base import ROLES, Counters, Sample, Transport
+from runtime.transport.errors import TransportOpenError
 from runtime.transport.sequence import LinkStats, ReplyCache, SequenceGate, new_stream_id
 
 DBC_PATH = Path(__file__).resolve().parents[1] / "neuroctl.dbc"
@@ -145,7 +146,12 @@ class CanTransport(Transport):
             kwargs["bitrate"] = self.bitrate
         if self.data_bitrate is not None:
             kwargs["data_bitrate"] = self.data_bitrate
-        self._bus = can.Bus(interface=self.interface, channel=self.channel, **kwargs)
+        try:
+            self._bus = can.Bus(interface=self.interface, channel=self.channel, **kwargs)
+        except (can.CanError, OSError, ValueError) as exc:
+            raise TransportOpenError(f"cannot open CAN FD bus {self.interface}:{self.channel}: {exc} (a socketcan "
+                                     "interface must be up in FD mode: ip link set can0 up type can bitrate "
+                                     "500000 dbitrate 2000000 fd on)") from None
 
     def close(self) -> None:
         if self._bus is not None:

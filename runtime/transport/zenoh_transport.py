@@ -1,7 +1,9 @@
 """Zenoh transport: samples as ``runtime.wire`` frames on ``<prefix>/{setpoint,y,u}``, status as JSON.
 
-Zenoh delivers to a Python callback on its own threads; the callback only queues the raw bytes,
-and ``recv`` decodes and checks them on the caller's thread, so the counters have one writer.
+Each subscriber has a Zenoh FIFO channel and one daemon thread that moves raw payloads into one
+queue; ``recv`` decodes and checks them on the caller's thread, so the counters have one writer.
+(A Python *callback* would run on a non-daemon thread that Zenoh keeps until the subscriber is
+undeclared, and a process that forgot ``close`` would then hang at exit.)
 Sessions use explicit endpoints and no multicast scouting: a controller must never pick up a
 plant it was not told about (docs/protocol.md, "Zenoh configuration").
 """
@@ -18,6 +20,7 @@ import numpy as np
 
 from runtime import wire
 from runtime.transport.base import ROLES, Counters, Sample, Transport
+from runtime.transport.errors import TransportOpenError
 from runtime.transport.sequence import LinkStats, ReplyCache, SequenceGate, new_stream_id
 
 DEFAULT_PREFIX = "neuroctl"
@@ -85,8 +88,13 @@ class ZenohTransport(Transport):
     # -- lifecycle ---------------------------------------------------------------------------
     def open(self) -> None:
         import zenoh
+        from zenoh.handlers import FifoChannel
 
-        self._session = zenoh.open(zenoh_config(self.listen, self.connect, self.mode, self.multicast_scouting))
+        try:
+            self._session = zenoh.open(zenoh_config(self.listen, self.connect, self.mode, self.multicast_scouting))
+        except zenoh.ZError as exc:
+            raise TransportOpenError(f"cannot open a Zenoh session (listen {self.listen}, connect "
+                                     f"{self.connect}, mode {self.mode}): {exc}") from None
         try:
             for kind in SENDS[self.role]:
                 # express: no batching, each sample leaves at once; REAL_TIME ahead of status.
@@ -98,8 +106,11 @@ class ZenohTransport(Transport):
                     key_for(self.prefix, STATUS_KEY), express=True)
             listens = RECEIVES[self.role] + ((STATUS_KEY,) if self.role == "operator" else ())
             for kind in listens:
-                self._subscribers.append(self._session.declare_subscriber(
-                    key_for(self.prefix, kind), self._make_callback(kind)))
+                sub = self._session.declare_subscriber(key_for(self.prefix, kind), FifoChannel(QUEUE_SIZE))
+                self._subscribers.append(sub)
+                pump = threading.Thread(target=self._pump, args=(kind, sub.handler), daemon=True,
+                                        name=f"zenoh-{self.role}-{kind}")
+                pump.start()
         except BaseException:
             self.close()
             raise
@@ -115,17 +126,19 @@ class ZenohTransport(Transport):
             _quietly(self._session.close)
             self._session = None
 
-    def _make_callback(self, kind: str):
+    def _pump(self, kind: str, handler) -> None:
+        """Daemon thread: the subscriber's channel -> the inbox, until the subscriber is undeclared."""
         inbox = self._inbox
-
-        def on_sample(sample) -> None:
+        while True:
             try:
-                inbox.put_nowait((kind, sample.payload.to_bytes()))
+                data = handler.recv().payload.to_bytes()
+            except Exception:  # ZError "channel is empty and closed": undeclared, we are done
+                return
+            try:
+                inbox.put_nowait((kind, data))
             except queue.Full:
                 with self._overflow_lock:
                     self._overflow += 1
-
-        return on_sample
 
     def wait_for_subscribers(self, kind: str, timeout_s: float) -> bool:
         """True once someone subscribes to what we publish as ``kind`` (e.g. an operator's set point)."""

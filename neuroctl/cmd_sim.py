@@ -1,0 +1,129 @@
+"""neuroctl sim: the simulated plant as a plant gateway on Zenoh or CAN (software in the loop)."""
+
+from __future__ import annotations
+
+import argparse
+
+HELP = "simulate a plant behind a transport: publish y, apply u, exactly like a real plant gateway"
+DESCRIPTION = """\
+Run a plant description as a plant gateway: it publishes the measured output y and applies the
+input u it receives, over Zenoh or CAN, in the protocol of docs/protocol.md.  A controller
+('neuroctl run') cannot tell it from a real plant.
+
+  --lockstep  (default) deterministic: publish y[0] (seq 0, t = 0), wait for u with seq 0, step,
+              publish y[1] (t = Ts), ...  If u[k] does not come within 0.2 s, y[k] is published
+              again; the controller answers a repeat with the same u[k].  The run equals the
+              in-process simulation ('neuroctl eval') bit for bit.  Pair it with a controller in
+              timing mode 'lockstep'.
+  --realtime  a plant that does not wait: every Ts x --time-scale wall seconds publish y[k]
+              (t = wall clock) and apply the latest u (the resting input until one comes).
+              Pair it with a controller in timing mode 'periodic'.
+
+The plant starts at rest at --y0 (its resting input is the steady-state input for y0).
+--gain-scale, --output-noise and --input-noise change the simulated plant only (the controller is
+not told), as in 'neuroctl eval'.  --record saves y, u and the resting input as .npz.
+
+Zenoh: by default it connects to tcp/127.0.0.1:7447 (a controller listening on this machine)
+with multicast scouting off; --connect/--listen/--mode for other set-ups, --prefix for the loop.
+CAN: CAN FD frames of runtime/neuroctl.dbc on --can-interface/--can-channel; the loop's IDs move
+by 16 x --node-id.
+
+examples:
+  neuroctl run --config examples/deploy_siso_zenoh.yaml &          # a controller, then:
+  neuroctl sim --plant siso --transport zenoh --prefix neuroctl/siso --realtime
+  neuroctl sim --plant siso --transport zenoh --lockstep --steps 300 --record run.npz
+  neuroctl sim --plant distillation --transport can --can-channel can0 --lockstep --steps 2000
+  neuroctl sim --plant siso --transport zenoh --connect tcp/192.168.1.10:7447 --mode client --realtime \\
+      --gain-scale 1.2 --output-noise 0.01 --seed 3
+
+At the end it prints one JSON line: steps, steps per second, y re-published, and the transport's
+counters (received, sent, rejected by reason, lost).
+"""
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    from neuroctl.transport_args import add_transport_arguments
+
+    p.add_argument("--plant", required=True, help="shipped plant name (see 'neuroctl plants') or a plant YAML path")
+    add_transport_arguments(p)
+    timing = p.add_mutually_exclusive_group()
+    timing.add_argument("--lockstep", dest="realtime", action="store_false", help="step on each u (default)")
+    timing.add_argument("--realtime", dest="realtime", action="store_true", help="step every Ts on the wall clock")
+    p.set_defaults(realtime=False)
+    p.add_argument("--steps", type=int, default=None,
+                   help="samples to run (default: 1000 in lockstep, until Ctrl-C in realtime)")
+    p.add_argument("--time-scale", type=float, default=1.0, metavar="S",
+                   help="realtime: wall seconds per plant second (default 1; 0.01 runs 100x faster)")
+    p.add_argument("--y0", default=None, metavar="Y", help="start at rest at this output (comma tuple for MIMO)")
+    p.add_argument("--gain-scale", default=None, metavar="G", help="plant gain factor (one, or one per input)")
+    p.add_argument("--output-noise", type=float, default=None, metavar="VAR", help="output noise variance")
+    p.add_argument("--input-noise", type=float, default=None, metavar="VAR", help="input noise variance")
+    p.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
+    p.add_argument("--wait", type=float, default=60.0, metavar="S",
+                   help="lockstep: how long to wait for the controller's first input (default 60 s)")
+    p.add_argument("--record", default=None, metavar="FILE.npz", help="save the trajectory (y, u, u_rest)")
+
+
+def plant_from_args(args: argparse.Namespace):
+    """The plant description, the Plant and the start output that --plant, --y0, --gain-scale ... ask for."""
+    from neuroctl.cmd_eval import check_in_range, parse_tuple
+    from runtime.yamlconf import UserError
+    from sim_bridge.plant import Plant
+    from sim_bridge.plant_spec import load_plant_spec
+
+    spec = load_plant_spec(args.plant)
+    y0 = None
+    if args.y0 is not None:
+        y0 = parse_tuple(args.y0, spec.n_y, "--y0")
+        check_in_range(y0, spec, "--y0")
+    gain = None
+    if args.gain_scale is not None:
+        gain = parse_tuple(args.gain_scale, spec.n_u if "," in args.gain_scale else 1, "--gain-scale", "input")
+        if any(g <= 0 for g in gain):
+            raise UserError(f"--gain-scale must be positive, got {args.gain_scale}")
+    for name, var in (("--output-noise", args.output_noise), ("--input-noise", args.input_noise)):
+        if var is not None and var < 0:
+            raise UserError(f"{name} is a variance and must be >= 0, got {var:g}")
+    plant = Plant(spec, seed=args.seed, gain_scale=gain, output_variance=args.output_noise,
+                  input_variance=args.input_noise)
+    return spec, plant, y0, gain
+
+
+def main(args: argparse.Namespace) -> int:
+    import json
+    import signal
+    import threading
+
+    from neuroctl.transport_args import make_transport
+    from runtime.yamlconf import UserError
+    from sim_bridge.bridge import BridgeError, PlantBridge, save_record
+
+    if args.steps is not None and args.steps < 1:
+        raise UserError(f"--steps must be at least 1, got {args.steps}")
+    if not args.time_scale > 0:
+        raise UserError(f"--time-scale must be > 0, got {args.time_scale}")
+    spec, plant, y0, _ = plant_from_args(args)
+    transport = make_transport(args, "plant", spec.n_u, spec.n_y)
+
+    stop = threading.Event()
+    if args.realtime:
+        # Ctrl-C / SIGTERM end a realtime run cleanly, so its record is still written.
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda *_: stop.set())
+    transport.open()
+    try:
+        bridge = PlantBridge(plant, transport, first_reply_s=args.wait)
+        if args.realtime:
+            run = bridge.run_realtime(args.steps, y0, time_scale=args.time_scale, stop=stop.is_set)
+        else:
+            run = bridge.run_lockstep(args.steps or 1000, y0)
+    except BridgeError as exc:
+        raise UserError(f"{exc} (is a controller running with the same transport settings, "
+                        "in timing mode lockstep?)") from None
+    finally:
+        transport.close()
+    if args.record:
+        save_record(args.record, run, plant_name=spec.name, ts=spec.ts)
+    print(json.dumps({"plant": spec.name, "transport": args.transport, **run.summary(),
+                      **({"record": args.record} if args.record else {})}))
+    return 0

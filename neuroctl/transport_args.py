@@ -1,0 +1,57 @@
+"""Command-line transport options shared by ``neuroctl sim`` and ``neuroctl setpoint``.
+
+The options are turned into the same mapping a deploy file's ``transport:`` section holds and
+checked by ``runtime.transport.config``, so the command line and the deploy file accept exactly
+the same values.  Only the standard library is imported at module level.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+# deploy-file key -> the option that sets it here (for error messages)
+FLAGS = {"kind": "--transport", "type": "--transport", "prefix": "--prefix", "listen": "--listen",
+         "connect": "--connect", "mode": "--mode", "interface": "--can-interface", "channel": "--can-channel",
+         "node_id": "--node-id"}
+
+
+def add_transport_arguments(p: argparse.ArgumentParser, *, default: str | None = None) -> None:
+    p.add_argument("--transport", choices=("zenoh", "can"), default=default, required=default is None,
+                   help="how samples travel" + (f" (default {default})" if default else ""))
+    z = p.add_argument_group("Zenoh (docs/protocol.md)")
+    z.add_argument("--prefix", default="neuroctl", help="key-expression prefix of the loop (default neuroctl)")
+    z.add_argument("--connect", action="append", default=None, metavar="ENDPOINT",
+                   help="endpoint to connect to, repeatable (default tcp/127.0.0.1:7447, the local controller)")
+    z.add_argument("--listen", action="append", default=None, metavar="ENDPOINT",
+                   help="endpoint to listen on, repeatable (default: none)")
+    z.add_argument("--mode", choices=("peer", "client"), default="peer",
+                   help="Zenoh session mode; 'client' with --connect to a router (default peer)")
+    c = p.add_argument_group("CAN (docs/protocol.md)")
+    c.add_argument("--can-interface", choices=("socketcan", "virtual"), default="socketcan",
+                   help="python-can interface (default socketcan)")
+    c.add_argument("--can-channel", default="can0", help="CAN channel (default can0)")
+    c.add_argument("--node-id", type=int, default=0, help="the loop's node id: frame IDs + 16 x node id (default 0)")
+
+
+def transport_section(args: argparse.Namespace) -> dict:
+    """The options as a deploy-file ``transport:`` mapping."""
+    if args.transport == "zenoh":
+        data: dict = {"kind": "zenoh", "prefix": args.prefix, "mode": args.mode}
+        if args.connect is not None:
+            data["connect"] = args.connect
+        if args.listen is not None:
+            data["listen"] = args.listen
+        return data
+    return {"kind": "can", "interface": args.can_interface, "channel": args.can_channel, "node_id": args.node_id}
+
+
+def make_transport(args: argparse.Namespace, role: str, n_u: int, n_y: int):
+    """A checked, not yet opened transport for ``role``; a bad option is one ``UserError`` line."""
+    from runtime.transport.config import transport_from_config
+    from runtime.yamlconf import ConfigError, Section, UserError
+
+    try:
+        return transport_from_config(Section(transport_section(args), "<command line>"), role, n_u, n_y)
+    except ConfigError as exc:
+        flag = FLAGS.get(exc.key, exc.key)
+        raise UserError(f"{flag} {exc.value!r}: expected {exc.expected}") from None

@@ -1,0 +1,174 @@
+"""The software-in-the-loop plant bridge: the shared ``Plant`` behind a plant-role transport.
+
+It speaks the protocol a real plant gateway speaks (docs/protocol.md): it publishes y and takes
+u, so the runtime cannot tell it from a plant.  Two ways of stepping:
+
+- ``run_lockstep`` (deterministic): publish y[k] with seq k and t = k*Ts, wait for u with seq k,
+  step, repeat.  If no u[k] comes within ``retry_s`` it publishes y[k] again (same seq: the
+  controller answers a repeat with the same u[k] and does not run its model twice).  The
+  trajectory then equals ``closed_loop.run_closed_loop``'s for the same controller exactly.
+- ``run_realtime``: every Ts * time_scale wall seconds publish y[k] (t = wall clock) and apply
+  the latest u received (the resting input until the first one): a plant that does not wait.
+
+Sample convention as in ``sim_bridge.plant``: y[k] is read at k, u[k] applied over [k, k+1).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from runtime.transport.base import Transport
+from sim_bridge.closed_loop import Trajectory
+from sim_bridge.plant import Plant
+
+RETRY_S = 0.2             # re-publish y[k] after this long without u[k]
+FIRST_REPLY_S = 60.0      # the controller may take this long to start (model checks, imports)
+STEP_REPLY_S = 10.0       # after that, a silence this long means it is gone
+
+
+class BridgeError(RuntimeError):
+    """The loop could not go on: no controller answered, or the caller asked to stop."""
+
+
+@dataclass
+class BridgeRun:
+    """What one bridge run saw: the trajectory and how the transport carried it."""
+
+    trajectory: Trajectory
+    mode: str
+    republished: int = 0       # lockstep: y[k] published again because u[k] was late
+    stray_u: int = 0           # accepted u whose seq was not the one awaited (a late reply)
+    wall_s: float = 0.0        # from the first u received to the last
+    transport: dict = field(default_factory=dict)
+
+    @property
+    def steps(self) -> int:
+        return self.trajectory.y.shape[0]
+
+    @property
+    def steps_per_s(self) -> float:
+        return (self.steps - 1) / self.wall_s if self.wall_s > 0 and self.steps > 1 else 0.0
+
+    def summary(self) -> dict:
+        return {"mode": self.mode, "steps": self.steps, "steps_per_s": round(self.steps_per_s, 1),
+                "wall_s": round(self.wall_s, 4), "republished_y": self.republished, "stray_u": self.stray_u,
+                **self.transport}
+
+
+def transport_summary(transport: Transport) -> dict:
+    """Counters of either transport as plain JSON: received, sent, rejected by reason, lost, ..."""
+    c = transport.counters
+    out = {"received": c.received, "sent": c.sent, "rejected": dict(c.rejected), "rejected_total": c.rejected_total}
+    link = getattr(transport, "link", None)
+    if link is not None:
+        out.update(link.as_dict())
+    return out
+
+
+def _schedule(y_sp, steps: int, n_y: int) -> np.ndarray:
+    """The set points to record beside the trajectory (NaN where the bridge does not know them)."""
+    if y_sp is None:
+        return np.full((steps, n_y), np.nan)
+    sp = np.asarray(y_sp, float)
+    return sp.copy() if sp.ndim == 2 else np.broadcast_to(sp.reshape(-1), (steps, n_y)).copy()
+
+
+class PlantBridge:
+    """One copy (batch 1) of ``plant`` behind ``transport`` (role 'plant', opened by the caller)."""
+
+    def __init__(self, plant: Plant, transport: Transport, *, retry_s: float = RETRY_S,
+                 first_reply_s: float = FIRST_REPLY_S, step_reply_s: float = STEP_REPLY_S,
+                 should_stop: Callable[[], bool] | None = None) -> None:
+        if plant.batch != 1:
+            raise ValueError(f"the bridge steps one plant copy, got batch {plant.batch}")
+        if transport.role != "plant":
+            raise ValueError(f"the bridge needs a plant-role transport, got {transport.role!r}")
+        self.plant, self.transport = plant, transport
+        self.retry_s, self.first_reply_s, self.step_reply_s = retry_s, first_reply_s, step_reply_s
+        # Polled while waiting, e.g. "the controller process has exited": fail fast, not at a timeout.
+        self.should_stop = should_stop or (lambda: False)
+
+    def run_lockstep(self, steps: int, y0=None, y_sp=None) -> BridgeRun:
+        plant, tr = self.plant, self.transport
+        ys, us = np.empty((steps, plant.n_y)), np.empty((steps, plant.n_u))
+        y = plant.reset(y0)[0]
+        u_rest = plant.u_rest[0].copy()
+        run = BridgeRun(Trajectory(ys, us, _schedule(y_sp, steps, plant.n_y), u_rest), "lockstep")
+        first_u_at = last_u_at = 0.0
+        for k in range(steps):
+            t = k * plant.ts  # the same expression as run_closed_loop's, so t is bit-identical
+            tr.send("y", k, t, y)
+            give_up = time.monotonic() + (self.first_reply_s if k == 0 else self.step_reply_s)
+            while True:
+                sample = tr.recv(self.retry_s)
+                if sample is not None and sample.kind == "u" and sample.seq == k:
+                    break
+                if sample is not None:
+                    run.stray_u += 1  # an answer to an earlier y: the controller is behind
+                if self.should_stop():
+                    raise BridgeError(f"stopped while waiting for u[{k}]")
+                if time.monotonic() > give_up:
+                    raise BridgeError(f"no input u[{k}] from the controller within "
+                                      f"{self.first_reply_s if k == 0 else self.step_reply_s:g} s")
+                if sample is None:
+                    tr.send("y", k, t, y)
+                    run.republished += 1
+            last_u_at = time.perf_counter()
+            if k == 0:
+                first_u_at = last_u_at
+            ys[k], us[k] = y, sample.values
+            y = plant.step(sample.values)[0]
+        run.wall_s = last_u_at - first_u_at
+        run.transport = transport_summary(tr)
+        return run
+
+    def run_realtime(self, steps: int | None, y0=None, y_sp=None, time_scale: float = 1.0,
+                     stop: Callable[[], bool] | None = None) -> BridgeRun:
+        """Step every ``ts * time_scale`` wall seconds until ``steps`` (None: until ``stop``)."""
+        plant, tr = self.plant, self.transport
+        stop = stop or (lambda: False)
+        period = plant.ts * time_scale
+        ys, us = [], []
+        y = plant.reset(y0)[0]
+        u_rest = plant.u_rest[0].copy()
+        u = u_rest.copy()
+        got_first = False
+        first_u_at = last_u_at = 0.0
+        start = time.monotonic()
+        k = 0
+        while (steps is None or k < steps) and not stop() and not self.should_stop():
+            tr.send("y", k, time.time(), y)
+            tick = start + (k + 1) * period
+            while (remaining := tick - time.monotonic()) > 0:
+                sample = tr.recv(min(remaining, 0.05))
+                if sample is not None and sample.kind == "u":
+                    u = sample.values  # the transport already refused older or repeated ones
+                    last_u_at = time.perf_counter()
+                    if not got_first:
+                        got_first, first_u_at = True, last_u_at
+            ys.append(y)
+            us.append(u.copy())
+            y = plant.step(u)[0]
+            k += 1
+        n = len(ys)
+        traj = Trajectory(np.array(ys).reshape(n, plant.n_y), np.array(us).reshape(n, plant.n_u),
+                          _schedule(y_sp, n, plant.n_y), u_rest)
+        run = BridgeRun(traj, "realtime", wall_s=last_u_at - first_u_at)
+        run.transport = transport_summary(tr)
+        return run
+
+
+def save_record(path: str, run: BridgeRun, *, plant_name: str, ts: float) -> None:
+    """The run as .npz: y, u, y_sp (NaN if unknown), u_rest, and what made it."""
+    traj = run.trajectory
+    np.savez(path, y=traj.y, u=traj.u, y_sp=traj.y_sp, u_rest=traj.u_rest, ts=ts, plant=plant_name,
+             mode=run.mode, steps_per_s=run.steps_per_s, republished=run.republished)
+
+
+def load_record(path: str) -> Trajectory:
+    with np.load(path) as f:
+        return Trajectory(f["y"], f["u"], f["y_sp"], f["u_rest"])
