@@ -180,6 +180,7 @@ class MPC:
         self._l, self._u = self._lu[0], self._lu[1]
         self._lu_base = np.stack([np.tile(self.u_min, (m, 1)), np.tile(self.u_max, (m, 1))])
         self._lu_in = self._lu[:, :n_dec].reshape(2, m, n_u)   # a view into both rows
+        self._l_in, self._u_in = self._lu[0, :n_dec], self._lu[1, :n_dec]   # the same, per row
         self._limits = (self.du_max.tolist(), self.u_min.tolist(), self.u_max.tolist())
         self._one = n_u == 1
         self._lim1 = (-float(self.du_max[0]), float(self.du_max[0]), float(self.u_min[0]), float(self.u_max[0]))
@@ -216,7 +217,14 @@ class MPC:
         # per solve, numpy's allocation and dispatch would otherwise be a visible share.
         np.subtract(y_sp, y, out=self._err)
         np.dot(self._h, self._w, out=self._v)            # q and xhat[k]
-        np.subtract(self._lu_base, self._uprev, out=self._lu_in)
+        if self._one:
+            # One input: the bound rows are all u_min - u[k-1] (u_max - u[k-1]); fill() costs a
+            # fraction of a broadcast subtraction into a strided view.
+            _, _, lo, hi = self._lim1
+            self._l_in.fill(lo - self._up1)
+            self._u_in.fill(hi - self._up1)
+        else:
+            np.subtract(self._lu_base, self._uprev, out=self._lu_in)
         solver = self.solver
         solver.update(q=self._q, l=self._l, u=self._u)
         res = solver.solve(raise_error=False)
@@ -241,14 +249,15 @@ class MPC:
             ndu, du, lo, hi = self._lim1
             u1 = min(max(self._up1 + min(max(float(dx[0]), ndu), du), lo), hi)
             self._up1 = u1
+            self._uprev[0] = u1
             u = np.array((u1,))
         else:
             u = np.array([
                 min(max(up + min(max(d, -dm), dm), lo), hi)
                 for up, d, dm, lo, hi in zip(self._uprev.tolist(), dx[:self.n_u].tolist(), *self._limits)
             ])
+            self._uprev[:] = u
         self._xprev[:] = self._xnow
-        self._uprev[:] = u
         return u
 
     # -- introspection ----------------------------------------------------------------------
