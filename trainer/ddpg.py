@@ -171,7 +171,7 @@ PRESETS: dict[str, DDPGConfig] = {
     "siso": replace(
         PAPER, batch_norm=False, ou_sigma_final=0.05, ou_decay_steps=30_000, error_scale=10.0,
         invert="outside", critic_lr=1e-3, eval_setpoints=SISO_SETPOINTS, minutes=10.0,
-        stop_after_passes=0,
+        stop_after_passes=10,
     ),
     # distillation: integral action by construction, since the calibration run's offsets lay in
     # the low-gain direction where the reward barely sees them.  The actor outputs a move Δu
@@ -184,7 +184,7 @@ PRESETS: dict[str, DDPGConfig] = {
         action_kind="increment", du_limit=10.0, signals=("y", "y_sp", "u_prev", "e"), window=2,
         actor_signals=("e",), error_scale=10.0, decouple=True, actor_bias=False,
         sp_spacing=0.5, max_sp_diff=0.5, y0_mode="grid", episode_steps=400,
-        eval_setpoints=DISTILLATION_SETPOINTS, minutes=15.0,
+        eval_setpoints=DISTILLATION_SETPOINTS, minutes=15.0, stop_after_passes=10,
     ),
 }
 
