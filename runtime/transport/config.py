@@ -18,7 +18,7 @@ from __future__ import annotations
 import re
 
 from runtime.transport.base import ROLES, Transport
-from runtime.yamlconf import Section
+from runtime.yamlconf import _MISSING, Section
 
 KINDS = ("zenoh", "can")
 ZENOH_KEYS = ("kind", "prefix", "mode", "listen", "connect", "multicast_scouting")
@@ -44,6 +44,8 @@ def _kind(section: Section) -> str:
     # 'kind' is the key (docs/deploy.md, examples/); 'type' is accepted as its synonym.
     if section.has("kind") and section.has("type"):
         raise section.error("type", section.raw("type"), "either 'kind' or 'type', not both")
+    if not (section.has("kind") or section.has("type")):
+        raise section.error("kind", _MISSING, "one of " + ", ".join(KINDS) + " (which transport to use)")
     name = "type" if section.has("type") else "kind"
     return section.get_str(name, choices=KINDS)
 

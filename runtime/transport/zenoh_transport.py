@@ -144,7 +144,8 @@ class ZenohTransport(Transport):
         """True once someone subscribes to what we publish as ``kind`` (e.g. an operator's set point)."""
         pub = self._publishers[kind]
         deadline = time.monotonic() + timeout_s
-        while not pub.matching_status:
+        # zenoh 1.x returns a MatchingStatus object here (its stub says bool): read .matching.
+        while not getattr(pub.matching_status, "matching", False):
             if time.monotonic() >= deadline:
                 return False
             time.sleep(0.005)
