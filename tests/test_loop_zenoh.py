@@ -9,6 +9,7 @@ import socket
 import subprocess
 import sys
 import threading
+import time
 import uuid
 from pathlib import Path
 
@@ -109,11 +110,29 @@ def test_neuroctl_run_over_zenoh_takes_setpoints_publishes_status_and_stops_on_s
         assert plant_tx.wait_for_subscribers("y", 30.0), "neuroctl run never subscribed"
         assert operator.wait_for_subscribers("setpoint", 10.0)
         operator.send("setpoint", 0, 0.0, np.array([9.0]))  # outside [0, 8]: rejected
-        operator.send("setpoint", 1, 0.0, np.array([4.0]))
-        status = operator.recv_status(10.0)
-        while status is not None and status["setpoint"] != [4.0]:
-            status = operator.recv_status(10.0)
-        assert status is not None and status["format"] == "neuroctl.status/1"
+        seen, status = [], None
+        for seq in range(1, 11):  # re-sent each second until the status shows it in force
+            operator.send("setpoint", seq, 0.0, np.array([4.0]))
+            until = time.monotonic() + 1.0
+            while time.monotonic() < until:
+                record = operator.recv_status(0.2)
+                if record is not None and record["setpoint"] == [4.0]:
+                    status = record
+                    break
+                if record is not None:
+                    seen.append(record)
+            if status is not None:
+                break
+        if status is None:  # say enough to tell a lost link from a stuck loop
+            plant_tx.send("y", 0, 0.0, np.array([1.0]))
+            answered = plant_tx.recv(2.0) is not None
+            proc.send_signal(signal.SIGTERM)
+            _, err = proc.communicate(timeout=20)
+            last = seen[-1] if seen else {}
+            raise AssertionError(f"set point never in force: {len(seen)} status records, last received="
+                                 f"{last.get('received')} rejected={last.get('rejected')}; y answered: {answered}; "
+                                 f"runtime stderr: {err[-1500:]}")
+        assert status["format"] == "neuroctl.status/1" and status["rejected"]["loop"] == {"setpoint_range": 1}
         y = np.array([1.0])
         answers = [exchange(plant_tx, k, y) for k in range(5)]
         assert [a.seq for a in answers] == list(range(5))
