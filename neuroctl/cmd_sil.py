@@ -246,7 +246,8 @@ def _controller_side(status: dict | None, link: dict | None = None) -> dict:
            "rejected": rejected.get("transport", {}), "loop_rejected": rejected.get("loop", {}),
            "rejected_total": sum((rejected.get("transport") or {}).values()), "mode": status.get("mode"),
            "fallback_steps": status.get("fallback_steps"), "max_step_us": status.get("max_step_us")}
-    if link is not None:
+    link = link if link is not None else status.get("link")  # the loop's status carries it too
+    if link:
         out.update(link)
     return out
 

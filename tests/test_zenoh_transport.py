@@ -128,6 +128,8 @@ def test_status_records_reach_an_operator_and_bad_ones_are_counted():
         raw.put("test/s/status", json.dumps({"steps": 4}).encode())
         assert op.recv_status(5.0) == {"steps": 4}
         assert op.counters.rejected == {"bad_status": 2}
+        ctrl.send_status({"jitter_us": {"max": math.inf}, "y": [math.nan, 1.0]})  # strict JSON: null
+        assert op.recv_status(5.0) == {"jitter_us": {"max": None}, "y": [None, 1.0]}
     finally:
         raw.close()
         op.close()

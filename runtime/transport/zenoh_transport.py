@@ -11,6 +11,7 @@ plant it was not told about (docs/protocol.md, "Zenoh configuration").
 from __future__ import annotations
 
 import json
+import math
 import queue
 import threading
 import time
@@ -164,7 +165,7 @@ class ZenohTransport(Transport):
     def send_status(self, status: dict) -> None:
         if self.role != "controller":
             raise ValueError(f"only the controller publishes status, not a {self.role}")
-        self._publishers[STATUS_KEY].put(json.dumps(status, allow_nan=False).encode())
+        self._publishers[STATUS_KEY].put(status_json(status))
 
     # -- receiving ---------------------------------------------------------------------------
     def recv(self, timeout_s: float) -> Sample | None:
@@ -241,6 +242,24 @@ class ZenohTransport(Transport):
         if cached is not None and self.role == "controller":
             self.send("u", *cached)
             self.link.resent += 1
+
+
+def status_json(status: dict) -> bytes:
+    """Strict JSON (no NaN/Infinity, which many parsers refuse): a non-finite number becomes null."""
+    try:
+        return json.dumps(status, allow_nan=False).encode()
+    except ValueError:
+        return json.dumps(_finite_or_none(status), allow_nan=False).encode()
+
+
+def _finite_or_none(value):
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _finite_or_none(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite_or_none(v) for v in value]
+    return value
 
 
 def _quietly(fn) -> None:
