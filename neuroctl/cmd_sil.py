@@ -79,13 +79,15 @@ def main(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGTERM, _raise_interrupt)
     runs, trajs, details = [], [], []
     with tempfile.TemporaryDirectory(prefix="neuroctl-sil-") as tmp:
-        for i, sp in enumerate(setpoints):
+        def new_plant() -> Plant:
             # A fresh plant per run with the same seed, like eval: each run sees the same noise.
-            plant = Plant(spec, seed=args.seed, gain_scale=gain, output_variance=args.output_noise,
-                          input_variance=args.input_noise)
+            return Plant(spec, seed=args.seed, gain_scale=gain, output_variance=args.output_noise,
+                         input_variance=args.input_noise)
+
+        for i, sp in enumerate(setpoints):
             deploy = _deploy_data(model, args.plant, spec, sp, _resting_input(spec, gain, y0))
             run_one = _run_zenoh if args.transport == "zenoh" else _run_can
-            run, controller_side = run_one(Path(tmp), i, deploy, plant, spec, args.steps, y0, sp)
+            run, controller_side = run_one(Path(tmp), i, deploy, new_plant, spec, args.steps, y0, sp)
             trajs.append(run.trajectory)
             runs.append(run_metrics(run.trajectory, spec.u_min, spec.u_max, spec.du_max))
             details.append({"setpoint": sp, "plant_side": run.summary(), "controller_side": controller_side})
@@ -104,6 +106,9 @@ def main(args: argparse.Namespace) -> int:
         if args.plot:
             print(f"plot: {args.plot}")
     return 0
+
+
+PORT_ATTEMPTS = 3
 
 
 def _raise_interrupt(*_) -> None:
@@ -140,8 +145,21 @@ def _check_resting_input(run, deploy: dict) -> None:
                            f"runtime's initial_u {deploy['initial_u']}")
 
 
-def _run_zenoh(tmp, i: int, deploy: dict, plant, spec, steps: int, y0, sp):
+class _PortTaken(Exception):
+    """The free port we picked was taken before the runtime could listen on it: pick another."""
+
+
+def _run_zenoh(tmp, i: int, deploy: dict, new_plant, spec, steps: int, y0, sp):
     """The runtime as a child process listening on a free loopback port; the bridge connects to it."""
+    for _ in range(PORT_ATTEMPTS - 1):
+        try:
+            return _run_zenoh_once(tmp, i, deploy, new_plant(), spec, steps, y0, sp)
+        except _PortTaken:
+            continue
+    return _run_zenoh_once(tmp, i, deploy, new_plant(), spec, steps, y0, sp)
+
+
+def _run_zenoh_once(tmp, i: int, deploy: dict, plant, spec, steps: int, y0, sp):
     import os
     import subprocess
     import sys
@@ -172,8 +190,10 @@ def _run_zenoh(tmp, i: int, deploy: dict, plant, spec, steps: int, y0, sp):
             run = bridge.run_lockstep(steps, y0, y_sp=sp)
         except BridgeError as exc:
             if proc.poll() is not None:
-                raise UserError(f"the runtime exited (status {proc.returncode}) before the run ended: "
-                                f"{_last_line(err_path)}") from None
+                why = _last_line(err_path)
+                if "Address already in use" in why:
+                    raise _PortTaken from None
+                raise UserError(f"the runtime exited (status {proc.returncode}) before the run ended: {why}") from None
             raise UserError(str(exc)) from None
         finally:
             transport.close()
@@ -183,8 +203,9 @@ def _run_zenoh(tmp, i: int, deploy: dict, plant, spec, steps: int, y0, sp):
     return run, _controller_side(_last_json(out_path))
 
 
-def _run_can(tmp, i: int, deploy: dict, plant, spec, steps: int, y0, sp):
+def _run_can(tmp, i: int, deploy: dict, new_plant, spec, steps: int, y0, sp):
     """The runtime's loop in a thread and the bridge here, on one in-process python-can virtual bus."""
+    plant = new_plant()
     import os
     import threading
 

@@ -120,6 +120,7 @@ class CanTransport(Transport):
         self._tx_counter: dict[int, int] = {}
         self._rx_counter: dict[int, tuple[int, int]] = {}  # frame id -> (stream, last counter)
         self._bus = None
+        self._can = None  # the python-can module, imported when the bus opens
         self._layouts: dict[str, _Layout] = {}
         self._kind_of_id: dict[int, str] = {}
 
@@ -131,6 +132,7 @@ class CanTransport(Transport):
     def open(self) -> None:
         import can
 
+        self._can = can
         db = load_dbc()
         shift = NODE_ID_STRIDE * self.node_id
         names = {**MESSAGE_FOR_KIND, "status": STATUS_MESSAGE}
@@ -185,8 +187,7 @@ class CanTransport(Transport):
         self._send_frame(self._layouts["status"], status_signals(status, self.stream))
 
     def _send_frame(self, layout: _Layout, signals: dict) -> None:
-        import can
-
+        can = self._can
         counter = (self._tx_counter.get(layout.frame_id, -1) + 1) & 0xFF
         self._tx_counter[layout.frame_id] = counter
         signals["Counter"] = counter
