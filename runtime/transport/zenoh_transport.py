@@ -117,7 +117,7 @@ class ZenohTransport(Transport):
             raise
 
     def close(self) -> None:
-        # Undeclare and close explicitly: a session left to interpreter shutdown can hang it.
+        # Undeclaring a subscriber closes its channel, which ends its pump thread; then the session.
         for sub in self._subscribers:
             _quietly(sub.undeclare)
         for pub in self._publishers.values():
