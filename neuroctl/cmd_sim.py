@@ -26,7 +26,8 @@ not told), as in 'neuroctl eval'.  --record saves y, u and the resting input as 
 Zenoh: by default it connects to tcp/127.0.0.1:7447 (a controller listening on this machine)
 with multicast scouting off; --connect/--listen/--mode for other set-ups, --prefix for the loop.
 CAN: CAN FD frames of runtime/neuroctl.dbc on --can-interface/--can-channel; the loop's IDs move
-by 16 x --node-id.
+by 16 x --node-id.  (python-can's 'virtual' interface only reaches buses of the same process, so
+across processes use socketcan; 'neuroctl sil --transport can' runs both ends in one process.)
 
 examples:
   neuroctl run --config examples/deploy_siso_zenoh.yaml &          # a controller, then:
