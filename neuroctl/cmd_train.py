@@ -14,6 +14,11 @@ Train a controller and export it to ONNX with its manifest (docs/manifest.md).
 
 Training uses the CPU with one thread by default, and CUDA when the workstation has it.
 'neuroctl train imitation --help' and 'neuroctl train ddpg --help' explain each.
+
+examples:
+  neuroctl train imitation --arch lstmsnn --plant paper_machine --data data/pm_jump.npz \
+      data/pm_sine.npz data/pm_sine_and_jump.npz --out exported_models/paper_machine_lstmsnn.onnx
+  neuroctl train ddpg --plant siso --out exported_models/siso_ddpg.onnx
 """
 
 ALGORITHMS = [("imitation", "neuroctl.cmd_train_imitation"), ("ddpg", "neuroctl.cmd_train_ddpg")]
