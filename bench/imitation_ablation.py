@@ -11,7 +11,8 @@ temporary folder and run in the runtime's ``ControllerCore``:
              bias-free branches, du[k] (increment action)
   +linear    ... plus the ridge-initialised linear path (still plain MSE)
   shipped    ... plus the loss weighting 1 + (du / rms du)^2 (exported_models/paper_machine_lstmsnn)
-  linear     the shipped model's linear path alone, after its ridge fit (no gradient training)
+  linear     the shipped model's linear path alone, after its weighted ridge fit (no gradient training)
+  linear-mse the linear path alone, ridge fit with plain MSE: the noise attenuation by itself
 
     .venv/bin/python bench/imitation_ablation.py [--data data/pm_jump.npz ...] [--write-doc]
 
@@ -91,11 +92,11 @@ def train_variant(name: str, data: list[str], out_dir: Path) -> tuple[Path, floa
         policy, kind, hp = PaperLSTMSNN(), "absolute", replace(hp, sample_weighting="none")
     else:
         policy, kind = lstmsnn.build(1, 1, hp.window), "increment"
-        if name in ("+incr", "+linear"):
+        if name in ("+incr", "+linear", "linear-mse"):
             hp = replace(hp, sample_weighting="none")
         if name == "+incr":
             hp = replace(hp, linear_path_lr_scale=0.0)   # the linear path stays at zero
-        if name == "linear":
+        if name in ("linear", "linear-mse"):
             hp = replace(hp, epochs=0)
     features = FeatureSpec(signals=("u_prev", "y", "y_sp"), window=hp.window, n_u=1, n_y=1)
     t0 = time.perf_counter()
@@ -108,7 +109,7 @@ def train_variant(name: str, data: list[str], out_dir: Path) -> tuple[Path, floa
         policy.init_linear_path(x_t, a_t, w_t)
     fit(policy, x_t, a_t, x_v, a_v, hp, torch.device("cpu"), w_t, w_v, desc=name)
     seconds = time.perf_counter() - t0
-    out = out_dir / f"ablation_{name.strip('+')}.onnx"
+    out = out_dir / f"ablation_{name.strip('+').replace('-', '_')}.onnx"
     export_policy(policy.to("cpu"), out, plant=spec, features=features, action_kind=kind,
                   record=ExportRecord(algorithm="imitation", command=f"bench/imitation_ablation.py {name}", seed=0,
                                       duration_s=seconds, arch=f"lstmsnn-{name}"),
@@ -151,14 +152,14 @@ def main() -> int:
     results: dict[str, list[dict]] = {"MPC teacher": evaluate("mpc")}
     seconds: dict[str, float] = {}
     with tempfile.TemporaryDirectory() as tmp:
-        for name in ("paper", "+incr", "+linear", "linear"):
+        for name in ("paper", "+incr", "+linear", "linear", "linear-mse"):
             path, seconds[name] = train_variant(name, args.data, Path(tmp))
             results[name] = evaluate(str(path))
     shipped = ROOT / "exported_models" / "paper_machine_lstmsnn.onnx"
     results["shipped"] = evaluate(str(shipped))
     seconds["shipped"] = json.loads(shipped.with_name("paper_machine_lstmsnn.manifest.json").read_text())[
         "training"]["duration_s"]
-    order = ["paper", "+incr", "+linear", "shipped", "linear", "MPC teacher"]
+    order = ["paper", "+incr", "+linear", "shipped", "linear", "linear-mse", "MPC teacher"]
     results = {k: results[k] for k in order}
     body = table(results, seconds)
     print(body)

@@ -30,7 +30,6 @@ from neuroctl.cmd_eval import make_controller
 from sim_bridge.closed_loop import (
     OE_TAIL,
     Trajectory,
-    plot_trajectories,
     run_closed_loop,
     run_metrics,
     setpoint_schedule,
@@ -87,7 +86,7 @@ def cases() -> list[Case]:
     out += [Case(f"sp{sp}_g{g}", sp, gain=g, label=f"SP {sp}, gain x{g}") for g in GAINS for sp in SETPOINTS]
     out += [Case(f"ic{y0:g}", IC_SETPOINT, steps=300, y0=y0, label=f"SP {IC_SETPOINT:g} from y0 = {y0:g}")
             for y0 in INITIAL]
-    out += [Case("ramp3", ramp(200, 20, 120, 3.0), steps=200, label="ramp 0 -> 3 over samples 20-120 (200 samples)"),
+    out += [Case("ramp3", ramp(200, 20, 90, 3.0), steps=200, label="ramp 0 -> 3 over samples 20-90 (200 samples)"),
             Case("ramp10", ramp(1000, 50, 550, 10.0), label="ramp 0 -> 10 over samples 50-550 (1000 samples)")]
     out += [Case("sp5_noise", 5, output_variance=NOISE_VAR, label=f"SP 5, output noise variance {NOISE_VAR:g}")]
     return out
@@ -182,8 +181,40 @@ def tables(all_cases: list[Case]) -> dict[str, str]:
 
 
 # -- figures ------------------------------------------------------------------------------------
-def _cut(t: Trajectory, n: int) -> Trajectory:
-    return Trajectory(t.y[:n], t.u[:n], t.y_sp[:n], t.u_rest)
+STYLE = {"MPC teacher": dict(color="black", ls="--", lw=1.6, zorder=5),
+         "LSTMSNN": dict(color="tab:orange", lw=2.4, alpha=0.9),
+         "NN-only": dict(color="tab:green", lw=1.4),
+         "LSTM-only": dict(color="tab:red", lw=1.4)}
+
+
+def _plot(path: Path, series: list[tuple[Trajectory, str, dict]], title: str, n: int) -> None:
+    """Output with set point (top) and input (bottom), like the thesis figures, legend outside."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax_y, ax_u) = plt.subplots(2, 1, figsize=(9, 5.2), sharex=True)
+    drawn_sp = set()
+    for traj, label, style in series:
+        t = np.arange(min(n, len(traj.y)))
+        sp_key = traj.y_sp[:n, 0].tobytes()
+        if sp_key not in drawn_sp:  # each distinct set-point trajectory once, grey
+            ax_y.plot(t, traj.y_sp[:n, 0], color="0.6", lw=3, alpha=0.5,
+                      label="set point" if not drawn_sp else None, zorder=0)
+            drawn_sp.add(sp_key)
+        ax_y.plot(t, traj.y[:n, 0], label=label, **style)
+        ax_u.step(t, traj.u[:n, 0], where="post", **style)
+    ax_y.set_ylabel("moisture y")
+    ax_u.set_ylabel("steam flow u")
+    ax_u.set_xlabel("sample k (Ts = 1 s)")
+    for ax in (ax_y, ax_u):
+        ax.grid(alpha=0.3)
+    ax_y.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
+    fig.suptitle(title, fontsize=11)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
 def figures(all_cases: list[Case]) -> list[Path]:
@@ -191,31 +222,32 @@ def figures(all_cases: list[Case]) -> list[Path]:
     FIG.mkdir(parents=True, exist_ok=True)
     made = []
 
-    def draw(path: str, items: list[tuple[Trajectory, str]], title: str, n: int) -> None:
-        plot_trajectories([_cut(t, n) for t, _ in items], [lab for _, lab in items], str(FIG / path),
-                          title=title, output_names=["moisture"], input_names=["steam flow"])
-        made.append(FIG / path)
+    def draw(name: str, c: Case, title: str, n: int) -> None:
+        # The teacher last, dashed on top: where the LSTMSNN follows it, the two lines coincide.
+        order = [k for k in ("LSTM-only", "NN-only", "LSTMSNN", "MPC teacher") if k in c.trajs]
+        _plot(FIG / name, [(c.trajs[k], k, STYLE[k]) for k in order], title, n)
+        made.append(FIG / name)
 
-    order = [n for n in CONTROLLERS if n in cs["sp5"].trajs]
     for sp, fig in ((5, "3.8"), (10, "3.9")):
-        c = cs[f"sp{sp}"]
-        extra = " (outside the training range)" if sp == 10 else ""
-        draw(f"imitation_sp{sp}.png", [(c.trajs[n], n) for n in order],
-             f"paper_machine, set point {sp}{extra} (cf. thesis fig. {fig})", 200)
+        extra = ", outside the training range [-3, 3]"
+        draw(f"imitation_sp{sp}.png", cs[f"sp{sp}"], f"paper_machine, set point {sp}{extra} (cf. thesis fig. {fig})",
+             120)
+    for g in GAINS:
+        draw(f"imitation_gain{g}.png", cs[f"sp5_g{g}"], f"set point 5, plant gain x{g} (the controllers are not told)",
+             200)
+    draw("imitation_ramp3.png", cs["ramp3"], "ramp target 0 -> 3 (cf. thesis figs. 3.11-3.12)", 200)
+    draw("imitation_ramp10.png", cs["ramp10"], "ramp target 0 -> 10: leaves the training range at 3", 1000)
     if "LSTMSNN" in cs["ic0"].trajs:
-        draw("imitation_initial_conditions.png",
-             [(cs[f"ic{y0:g}"].trajs["LSTMSNN"], f"LSTMSNN, y0 = {y0:g}") for y0 in INITIAL]
-             + [(cs[f"ic{y0:g}"].trajs["MPC teacher"], f"MPC, y0 = {y0:g}") for y0 in INITIAL
-                if "MPC teacher" in cs[f"ic{y0:g}"].trajs],
-             f"LSTMSNN from three initial conditions, SP {IC_SETPOINT:g} (cf. thesis fig. 3.10)", 70)
-        draw("imitation_ramp3.png", [(cs["ramp3"].trajs[n], n) for n in order],
-             "ramp target 0 -> 3 (cf. thesis figs. 3.11-3.12)", 200)
-        draw("imitation_ramp10.png", [(cs["ramp10"].trajs[n], n) for n in order],
-             "ramp target 0 -> 10, leaving the training range at 3", 1000)
-        for g in GAINS:
-            c = cs[f"sp5_g{g}"]
-            draw(f"imitation_gain{g}.png", [(c.trajs[n], n) for n in order],
-                 f"SP 5 with the plant gain x{g} (controllers not told)", 300)
+        colours = ["tab:blue", "tab:orange", "tab:green"]
+        series = []
+        for y0, col in zip(INITIAL, colours):
+            c = cs[f"ic{y0:g}"]
+            series.append((c.trajs["LSTMSNN"], f"LSTMSNN, y0 = {y0:g}", dict(color=col, lw=2.4, alpha=0.85)))
+            if "MPC teacher" in c.trajs:
+                series.append((c.trajs["MPC teacher"], f"MPC, y0 = {y0:g}", dict(color="black", ls="--", lw=1.2)))
+        _plot(FIG / "imitation_initial_conditions.png", series,
+              f"LSTMSNN from three initial conditions, SP {IC_SETPOINT:g} (cf. thesis fig. 3.10)", 70)
+        made.append(FIG / "imitation_initial_conditions.png")
     return made
 
 

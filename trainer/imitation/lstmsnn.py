@@ -46,7 +46,7 @@ WINDOW = 5
 ACTION_KIND = "increment"
 LSTM_HIDDEN = (20, 50)
 NN_HIDDEN = (20, 40)
-RIDGE = 1e-3  # ridge penalty of the linear-path initialisation, in normalised units
+RIDGE = 1e-7  # only regularises the exact collinearity e[j] = e[k] + dsp[j] - dy[j]; 1e-3 attenuated the fit (docs)
 LINEAR_PATH_LR_SCALE = 0.1  # its learning rate relative to the branches' (it starts at an optimum)
 
 

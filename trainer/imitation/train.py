@@ -49,7 +49,7 @@ class Hyperparameters:
     window: int = 5
     # "none": plain MSE (the paper's).  "action2": sample k weighs 1 + (a[k] / rms(a))^2, which
     # puts the loss where the teacher acts (set-point changes) rather than on its reaction to
-    # measurement noise at rest; see docs/imitation.md, "Loss weighting", for why and its effect.
+    # measurement noise at rest; docs/imitation.md ("Why the loss weighting") gives why and its effect.
     sample_weighting: str = "none"
     linear_path_lr_scale: float = 0.1  # LSTMSNN only: learning rate of the ridge-initialised block
 
@@ -113,7 +113,7 @@ def windows_and_actions(spec: FeatureSpec, run: Run, action_kind: str) -> tuple[
 
 
 def sample_weights(actions: np.ndarray, scheme: str, rms: np.ndarray | None = None) -> np.ndarray:
-    """Per-sample loss weights, mean about 1 on the training set (``rms`` from the training set)."""
+    """Per-sample loss weights (``rms`` from the training set; ``fit`` rescales them to mean 1)."""
     if scheme == "none":
         return np.ones(len(actions))
     if scheme == "action2":
