@@ -29,9 +29,14 @@ we changed, and why (docs/imitation.md measures each point):
    branches learn the residual.  tanh branches saturate for the large errors of a jump to 10
    (never seen in training), so the residual they contribute stays bounded instead of growing.
 
+5. **Loss weighting** lives in the trainer (``Hyperparameters.sample_weighting = "action2"``): the
+   noisy past outputs in the window stand in for the teacher's noise-free model state, and plain
+   MSE shrinks the fit towards a timid controller; weighting samples by 1 + (du / rms du)^2 puts
+   the loss on the set-point changes that decide the closed loop.
+
 Normalisation (buffers, so the exported graph takes engineering units): each feature is divided by
-its training-set standard deviation (no centring, which keeps rest at zero), and du is rescaled by
-its standard deviation.
+its training-set root mean square (no centring, which keeps rest at zero), and du is rescaled by
+its root mean square.
 """
 
 from __future__ import annotations
