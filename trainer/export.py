@@ -9,7 +9,6 @@ The export is checked against torch on random windows before the files are writt
 from __future__ import annotations
 
 import datetime as dt
-import hashlib
 import io
 import json
 import warnings
@@ -21,24 +20,13 @@ import numpy as np
 import torch
 
 from runtime.features import FeatureSpec
+
+# The runtime is the reader of what we write: share its names and hashing, not a copy of them.
+from runtime.manifest import MANIFEST_FORMAT, manifest_path_for, sha256_file  # noqa: F401 (re-exported)
 from sim_bridge.plant_spec import PlantSpec
 
-MANIFEST_FORMAT = "neuroctl.manifest/1"
 OPSET = 17
 INPUT_NAME, OUTPUT_NAME = "features", "action"
-
-
-def sha256_file(path: str | Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
-def manifest_path_for(onnx_path: str | Path) -> Path:
-    p = Path(onnx_path)
-    return p.with_name(p.stem + ".manifest.json")
 
 
 @dataclass
