@@ -148,7 +148,9 @@ class ControllerCore:
         self._sess = session
         self._increment = manifest.action_kind == "increment"
         self.history = History(manifest.features)
-        # Preallocated model input: History writes the window into the very array fed to onnxruntime.
+        # Preallocated model input: History writes each window into its own buffer and returns a
+        # view of it; the feed dict is reused and only its value is swapped.
+        self._in_name = manifest.input_name
         self._feed = {manifest.input_name: self.history.buf}
         self._out_names = [manifest.output_name]
         # The limit arithmetic runs on Python floats: for the 1-4 inputs of a process loop that is
@@ -213,7 +215,7 @@ class ControllerCore:
         self._have_y = True
         if not self._have_sp:
             return self._fallback_step(t, NO_SETPOINT, pushed=False)
-        self.history.push(self._y, self._sp, self._u)  # writes the fed buffer in place
+        self._feed[self._in_name] = self.history.push(self._y, self._sp, self._u)
         raw = self._sess.run(self._out_names, self._feed)[0][0].tolist()
         self.last_raw = raw
         cmd = [p + r for p, r in zip(self._u, raw)] if self._increment else raw

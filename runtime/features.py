@@ -93,51 +93,66 @@ def windows_from_log(spec: FeatureSpec, u, y, y_sp, u_init) -> np.ndarray:
 class History:
     """Online twin of ``windows_from_log``: push one sample, read the model input.
 
-    Preallocated; ``push`` writes in place so the control loop allocates nothing per step.
+    Preallocated and allocation-free per step.  The rows live in a buffer twice the window long
+    and the window is a contiguous view into it that slides down one row per sample, so a push
+    writes one row instead of shifting the whole window (an overlapping numpy copy costs more
+    than the model call of a small network); once every ``window`` samples the last rows are
+    moved back to the top.  Rows are built from plain floats: for the handful of values of a
+    process loop that is several times cheaper than a numpy call per signal.  ``push`` returns
+    the window to feed onnxruntime, ``buf`` is always the current one.
     """
 
     def __init__(self, spec: FeatureSpec) -> None:
         self.spec = spec
-        self.buf = np.zeros((1, spec.window, spec.width), dtype=np.float32)
-        self._row = np.zeros(spec.width)
-        self._e_int = np.zeros(spec.n_y)
+        w = spec.window
+        self._rows = np.zeros((2 * w, spec.width), dtype=np.float32)
+        self._views = [self._rows[s:s + w][None] for s in range(w + 1)]  # one view per offset
+        self._start = 0
+        self.buf = self._views[0]
+        self._signals = spec.signals
+        self._need_e = any(s in ("e", "e_int") for s in spec.signals)
+        self._lim = float(spec.e_int_limit) if spec.e_int_limit else 0.0
+        self._e_int = [0.0] * spec.n_y
         self._filled = False
-        slices, at = {}, 0
-        for s in spec.signals:
-            w = spec.width_of(s)
-            slices[s] = slice(at, at + w)
-            at += w
-        self._slices = slices
 
     def reset(self) -> None:
         self._filled = False
-        self._e_int[:] = 0.0
+        self._start = 0
+        self.buf = self._views[0]
+        self._e_int = [0.0] * self.spec.n_y
 
-    def push(self, y: np.ndarray, y_sp: np.ndarray, u_prev: np.ndarray) -> np.ndarray:
+    def push(self, y, y_sp, u_prev) -> np.ndarray:
         """Add sample k and return the (1, window, width) float32 model input (a view, reused)."""
-        row, sl = self._row, self._slices
-        e = y_sp - y
-        for name, s in sl.items():
-            if name == "y":
-                row[s] = y
+        yl = y.tolist() if isinstance(y, np.ndarray) else list(y)
+        spl = y_sp.tolist() if isinstance(y_sp, np.ndarray) else list(y_sp)
+        e = [s - v for s, v in zip(spl, yl)] if self._need_e else None
+        row: list[float] = []
+        for name in self._signals:
+            if name == "u_prev":
+                row.extend(u_prev.tolist() if isinstance(u_prev, np.ndarray) else u_prev)
+            elif name == "y":
+                row.extend(yl)
             elif name == "y_sp":
-                row[s] = y_sp
-            elif name == "u_prev":
-                row[s] = u_prev
+                row.extend(spl)
             elif name == "e":
-                row[s] = e
-            else:  # e_int
-                lim = self.spec.e_int_limit
-                np.clip(self._e_int + e * self.spec.ts, -lim, lim, out=self._e_int)
-                row[s] = self._e_int
-        buf = self.buf[0]
+                row.extend(e)
+            else:  # e_int, the same clipped sum as integrate_error
+                lim, ts = self._lim, self.spec.ts
+                self._e_int = [min(max(a + b * ts, -lim), lim) for a, b in zip(self._e_int, e)]
+                row.extend(self._e_int)
+        w, rows = self.spec.window, self._rows
         if not self._filled:
-            buf[:] = row
-            self._filled = True
+            rows[:w] = row
+            self._start, self._filled = 0, True
         else:
-            buf[:-1] = buf[1:]
-            buf[-1] = row
+            start = self._start + 1
+            if start > w:  # the view would run off the end: move the newest w-1 rows to the top
+                rows[:w - 1] = rows[start:start + w - 1]
+                start = 0
+            rows[start + w - 1] = row
+            self._start = start
+        self.buf = self._views[self._start]
         return self.buf
 
     def peek_e_int(self) -> np.ndarray:
-        return self._e_int.copy()
+        return np.array(self._e_int)
