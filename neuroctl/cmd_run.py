@@ -118,5 +118,6 @@ def main(args: argparse.Namespace) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, on_signal)
     final = loop.run(max_steps=args.max_steps, stop=stop)
-    print(json.dumps(final), flush=True)
+    if printer is None:  # with --print-status the final record was just printed as published
+        print(json.dumps(final), flush=True)
     return 0
