@@ -85,6 +85,7 @@ class ZenohTransport(Transport):
         self._session = None
         self._publishers: dict[str, object] = {}
         self._subscribers: list[object] = []
+        self._pumps: list[threading.Thread] = []
 
     # -- lifecycle ---------------------------------------------------------------------------
     def open(self) -> None:
@@ -112,6 +113,7 @@ class ZenohTransport(Transport):
                 pump = threading.Thread(target=self._pump, args=(kind, sub.handler), daemon=True,
                                         name=f"zenoh-{self.role}-{kind}")
                 pump.start()
+                self._pumps.append(pump)
         except BaseException:
             self.close()
             raise
@@ -122,7 +124,12 @@ class ZenohTransport(Transport):
             _quietly(sub.undeclare)
         for pub in self._publishers.values():
             _quietly(pub.undeclare)
-        self._subscribers, self._publishers = [], {}
+        # Wait for the pumps to leave Zenoh's recv: a daemon thread still inside native code when
+        # the interpreter finalises is killed there, and the process aborts ("FATAL: exception
+        # not rethrown") instead of exiting.
+        for pump in self._pumps:
+            pump.join(timeout=2.0)
+        self._subscribers, self._publishers, self._pumps = [], {}, []
         if self._session is not None:
             _quietly(self._session.close)
             self._session = None
