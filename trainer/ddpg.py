@@ -76,6 +76,7 @@ class DDPGConfig:
     sp_spacing: float = 1.0            # training set points: integers [AdCONIP]
     max_sp_diff: float | None = None
     y0_mode: str = "uniform"
+    output_variance_max: float = 0.0   # training measurement noise: variance ~ U[0, this] per episode
     # --- observation (the manifest's features) and the actor's view of it ---
     signals: tuple[str, ...] = ("y", "e")   # the journal's state <y, y - y_sp> (here e = y_sp - y)
     window: int = 1
@@ -110,7 +111,8 @@ class DDPGConfig:
     def task(self) -> TaskConfig:
         return TaskConfig(action_kind=self.action_kind, episode_steps=self.episode_steps, eps=self.eps,
                           bonus=self.bonus, hold_steps=self.hold_steps, du_limit=self.du_limit,
-                          sp_spacing=self.sp_spacing, max_sp_diff=self.max_sp_diff, y0_mode=self.y0_mode)
+                          sp_spacing=self.sp_spacing, max_sp_diff=self.max_sp_diff, y0_mode=self.y0_mode,
+                          output_variance_max=self.output_variance_max)
 
     def features(self, spec: PlantSpec) -> FeatureSpec:
         return FeatureSpec(tuple(self.signals), self.window, spec.n_u, spec.n_y, spec.ts, self.e_int_limit)
@@ -178,13 +180,17 @@ PRESETS: dict[str, DDPGConfig] = {
     # (action kind "increment": u[k] = u[k-1] + Δu), reads only the error window premultiplied by
     # K^-1 (static decoupler: each input then sees one identical unit-gain first-order channel)
     # and has no biases, so Δu = 0 exactly at zero error: every steady state is offset-free.
+    # K^-1 magnifies measurement noise 72x along the low-gain direction: trained noise-free, the
+    # actor chattered between the bounds under the robustness test's output noise (variance 0.01:
+    # offsets 0.3-0.5); trained with a variance drawn from [0, 0.01] per episode the offsets fell
+    # to 0.01-0.05 and the nominal runs stayed offset-free (docs/ddpg.md).
     "distillation": replace(
         PAPER, batch_norm=False, ou_sigma=0.3, ou_sigma_final=0.05, ou_decay_steps=40_000,
         invert="outside", critic_lr=1e-3, gamma=0.95, replay_size=500_000, episodes=5_000,
         action_kind="increment", du_limit=10.0, signals=("y", "y_sp", "u_prev", "e"), window=2,
         actor_signals=("e",), error_scale=10.0, decouple=True, actor_bias=False,
         sp_spacing=0.5, max_sp_diff=0.5, y0_mode="grid", episode_steps=400,
-        eval_setpoints=DISTILLATION_SETPOINTS, minutes=15.0, stop_after_passes=10,
+        eval_setpoints=DISTILLATION_SETPOINTS, minutes=15.0, stop_after_passes=10, output_variance_max=0.01,
     ),
 }
 

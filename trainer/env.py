@@ -9,7 +9,8 @@ The task is Part 2 of docs/ddpg.md (after [AdCONIP 2017] Algorithm 1):
   runtime's limit rule (``apply_action``: rate limit around u[k-1], then the bounds, exactly as
   ``runtime.controller.ControllerCore._limit``);
 - reward: ``c`` if every output is within ``eps`` of its set point, else ``-sum_i |y_i - y_sp,i|``,
-  computed on the output the action produced, y[k+1];
+  computed on the output the action produced, y[k+1] (noise-free: measurement noise, where
+  training adds it, only reaches the observation);
 - episodes: at most ``episode_steps`` samples, ending early (``terminated``) once every output has
   been within ``eps`` for ``hold_steps`` consecutive samples; a random set point and a random
   initial output (the plant at rest there) per episode.
@@ -56,6 +57,10 @@ class TaskConfig:
     # Initial output: "uniform" over the output range (subject to the same two conditions) or
     # "grid" (drawn from the training set points).
     y0_mode: str = "uniform"
+    # Measurement noise during training: per episode a variance drawn uniformly from [0, this],
+    # added to the observed outputs only.  Reward and termination use the noise-free output (the
+    # simulator knows it), so the agent is paid for tracking, not for what the noise did.
+    output_variance_max: float = 0.0
 
     def __post_init__(self) -> None:
         if self.action_kind not in ACTION_KINDS:
@@ -187,6 +192,7 @@ class TrackingVecEnv:
         self.u_prev = np.zeros((n_envs, self.n_u))
         self.t = np.zeros(n_envs, dtype=int)
         self.hold = np.zeros(n_envs, dtype=int)
+        self.noise_std = np.zeros((n_envs, 1))
         # Inverse of (I - A) times gain-scaled B: the state at rest for a given input.
         self._rest = np.linalg.solve(np.eye(self.plant.n_x) - self.plant.A, self.plant.B * self.plant.gain)
 
@@ -221,7 +227,9 @@ class TrackingVecEnv:
             u_rest = self.plant.steady_input(y0)
             self.plant.x[idx] = u_rest @ self._rest.T
             self.plant.u_rest[idx] = u_rest
-            y = self.plant.output()[idx]  # measured (noise included) like any sample
+            if self.task.output_variance_max > 0:
+                self.noise_std[idx, 0] = np.sqrt(self.rng.uniform(0, self.task.output_variance_max, n))
+            y = self._measure(self.plant.output())[idx]  # measured (noise included) like any sample
             self.y[idx], self.y_sp[idx], self.u_prev[idx] = y, sp, u_rest
             self.t[idx] = 0
             self.hold[idx] = 0
@@ -231,6 +239,11 @@ class TrackingVecEnv:
     def reset(self) -> np.ndarray:
         return self.reset_done(np.ones(self.n_envs, bool))
 
+    def _measure(self, y: np.ndarray) -> np.ndarray:
+        if self.task.output_variance_max > 0:
+            return y + self.rng.normal(size=y.shape) * self.noise_std
+        return y
+
     def action_interval(self) -> tuple[np.ndarray, np.ndarray]:
         """Per-copy interval of effective actions at the present sample."""
         return effective_action_bounds(self.u_prev, self.task.action_kind, self.u_min, self.u_max, self.du_max)
@@ -238,8 +251,8 @@ class TrackingVecEnv:
     def step(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         a = np.asarray(action, float).reshape(self.n_envs, self.n_u)
         u = apply_action(a, self.u_prev, self.task.action_kind, self.u_min, self.u_max, self.du_max)
-        y = self.plant.step(u)
-        err = np.abs(y - self.y_sp)
+        y = self._measure(self.plant.step(u))
+        err = np.abs(self.plant.x @ self.plant.C.T - self.y_sp)  # the true output, without noise
         inside = np.all(err <= self.task.eps, axis=1)
         reward = np.where(inside, self.task.bonus, -err.sum(axis=1))
         self.hold = np.where(inside, self.hold + 1, 0)
