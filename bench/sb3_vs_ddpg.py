@@ -14,7 +14,7 @@ action range, and ``learning_starts`` equal to our random prefill.
     .venv/bin/python bench/sb3_vs_ddpg.py --plant siso --steps 40000 --seed 0
     .venv/bin/python bench/sb3_vs_ddpg.py --plant siso --steps 40000 --algo ddpg --seed 1
 
-writes bench/results/sb3_vs_ddpg_<plant>_<algo>_s<seed>.json and docs/figures/sb3_vs_ddpg_<plant>_<algo>_s<seed>.png
+writes bench/results/sb3_vs_ddpg_<plant>_<algo>_<steps/1000>k_s<seed>.json and docs/figures/ the same .png
 """
 
 from __future__ import annotations
@@ -125,7 +125,7 @@ def main() -> None:
         results.append(run_ours(cfg, spec, args.steps, args.seed))
     if args.only != "ours":
         results.append(run_sb3(args.algo, cfg, spec, args.steps, args.seed, cfg.eval_every))
-    tag = f"{args.plant}_{args.algo}_s{args.seed}"
+    tag = f"{args.plant}_{args.algo}_{args.steps // 1000}k_s{args.seed}" + (f"_{args.only}" if args.only else "")
     out = {"plant": args.plant, "steps": args.steps, "seed": args.seed, "eval_setpoints": cfg.eval_setpoints,
            "oe_target": cfg.oe_target, "loadavg_start": load0, "loadavg_end": os.getloadavg(),
            "results": [{k: v for k, v in r.items() if k != "evals"} | {"evals": r["evals"]} for r in results]}
