@@ -39,6 +39,26 @@ typical workflow:
 """
 
 
+def add_command_parsers(sub, entries: list[tuple[str, str]], module_attr: str) -> None:
+    """One sub-parser per (name, module) entry; the module is stored in ``args.<module_attr>``.
+
+    A command module missing from this build is skipped; any other import error is raised.
+    """
+    for name, module_name in entries:
+        try:
+            module = importlib.import_module(module_name)
+        except ModuleNotFoundError as exc:
+            if exc.name == module_name:
+                continue
+            raise
+        p = sub.add_parser(
+            name, help=module.HELP, description=getattr(module, "DESCRIPTION", module.HELP),
+            formatter_class=argparse.RawDescriptionHelpFormatter,
+        )
+        module.add_arguments(p)
+        p.set_defaults(**{module_attr: module})
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="neuroctl",
@@ -47,19 +67,7 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name, module_name in COMMANDS:
-        try:
-            module = importlib.import_module(module_name)
-        except ModuleNotFoundError as exc:
-            if exc.name == module_name:
-                continue  # a command not present in this build
-            raise
-        p = sub.add_parser(
-            name, help=module.HELP, description=getattr(module, "DESCRIPTION", module.HELP),
-            formatter_class=argparse.RawDescriptionHelpFormatter,
-        )
-        module.add_arguments(p)
-        p.set_defaults(_module=module)
+    add_command_parsers(sub, COMMANDS, "_module")
     return parser
 
 

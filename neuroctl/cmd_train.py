@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import importlib
 
 HELP = "train a policy: 'imitation' of the MPC teacher (LSTMSNN, NN, LSTM) or 'ddpg' by interaction"
 DESCRIPTION = """\
@@ -26,17 +25,9 @@ ALGORITHMS = [("imitation", "neuroctl.cmd_train_imitation"), ("ddpg", "neuroctl.
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     sub = p.add_subparsers(dest="algorithm", metavar="ALGORITHM")
-    for name, module_name in ALGORITHMS:
-        try:
-            module = importlib.import_module(module_name)
-        except ModuleNotFoundError as exc:
-            if exc.name == module_name:
-                continue
-            raise
-        sp = sub.add_parser(name, help=module.HELP, description=module.DESCRIPTION,
-                            formatter_class=argparse.RawDescriptionHelpFormatter)
-        module.add_arguments(sp)
-        sp.set_defaults(_train_module=module)
+    from neuroctl.cli import add_command_parsers
+
+    add_command_parsers(sub, ALGORITHMS, "_train_module")
     p.set_defaults(_train_parser=p)
 
 
