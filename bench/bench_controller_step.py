@@ -22,16 +22,15 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from runtime.controller import ControllerCore  # noqa: E402
+from neuroctl.runtime.controller import ControllerCore  # noqa: E402
 
 
 def build_models(folder: Path) -> list[Path]:
     """A tiny affine policy and an LSTMSNN-sized one (2-layer LSTM 20/50 + MLP 20/40), made with torch."""
     import torch
-
-    from runtime.features import FeatureSpec
-    from sim_bridge.plant_spec import load_plant_spec
-    from trainer.export import ExportRecord, export_policy
+    from neuroctl.runtime.features import FeatureSpec
+    from neuroctl.runtime.plant_spec import load_plant_spec
+    from neuroctl.trainer.export import ExportRecord, export_policy
 
     torch.set_num_threads(1)
     torch.manual_seed(0)

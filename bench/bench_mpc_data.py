@@ -28,10 +28,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from sim_bridge.plant import Plant  # noqa: E402
-from sim_bridge.plant_spec import load_plant_spec  # noqa: E402
-from trainer.mpc import MPC  # noqa: E402
-from trainer.mpc_data import DEFAULT_OUTPUT_VARIANCE, generate, save_dataset  # noqa: E402
+from neuroctl.runtime.plant_spec import load_plant_spec  # noqa: E402
+from neuroctl.sim_bridge.plant import Plant  # noqa: E402
+from neuroctl.trainer.mpc import MPC  # noqa: E402
+from neuroctl.trainer.mpc_data import DEFAULT_OUTPUT_VARIANCE, generate, save_dataset  # noqa: E402
 
 
 def record_qp_sequence(plant: str, profile: str, samples: int, seed: int) -> tuple[np.ndarray, ...]:

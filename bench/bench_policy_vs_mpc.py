@@ -16,11 +16,10 @@ import argparse
 import time
 
 import numpy as np
-
-from runtime.controller import ControllerCore
-from sim_bridge.closed_loop import setpoint_schedule
-from sim_bridge.plant import Plant
-from trainer.mpc import MPC
+from neuroctl.runtime.controller import ControllerCore
+from neuroctl.sim_bridge.closed_loop import setpoint_schedule
+from neuroctl.sim_bridge.plant import Plant
+from neuroctl.trainer.mpc import MPC
 
 
 def timed_run(plant: Plant, controller, y_sp: np.ndarray) -> tuple[np.ndarray, float]:

@@ -22,9 +22,8 @@ from dataclasses import replace
 from pathlib import Path
 
 import torch
-
-from sim_bridge.plant_spec import load_plant_spec
-from trainer.ddpg import PAPER, PRESETS, train
+from neuroctl.runtime.plant_spec import load_plant_spec
+from neuroctl.trainer.ddpg import PAPER, PRESETS, train
 
 ROOT = Path(__file__).resolve().parents[1]
 

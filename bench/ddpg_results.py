@@ -25,11 +25,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-
-from runtime.controller import ControllerCore
-from sim_bridge.closed_loop import OE_TAIL, Trajectory, plot_trajectories, run_closed_loop, run_metrics
-from sim_bridge.plant import Plant
-from sim_bridge.plant_spec import load_plant_spec
+from neuroctl.runtime.controller import ControllerCore
+from neuroctl.runtime.plant_spec import load_plant_spec
+from neuroctl.sim_bridge.closed_loop import OE_TAIL, Trajectory, plot_trajectories, run_closed_loop, run_metrics
+from neuroctl.sim_bridge.plant import Plant
 
 ROOT = Path(__file__).resolve().parents[1]
 FIG = ROOT / "docs" / "figures"

@@ -32,15 +32,14 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from neuroctl.runtime.features import FeatureSpec
+from neuroctl.runtime.plant_spec import load_plant_spec
+from neuroctl.sim_bridge.closed_loop import run_closed_loop, run_metrics, setpoint_schedule
+from neuroctl.sim_bridge.plant import Plant
+from neuroctl.trainer.export import ExportRecord, export_policy
+from neuroctl.trainer.imitation import lstmsnn
+from neuroctl.trainer.imitation.train import Hyperparameters, fit, load_runs, sample_weights, split
 from torch import nn
-
-from runtime.features import FeatureSpec
-from sim_bridge.closed_loop import run_closed_loop, run_metrics, setpoint_schedule
-from sim_bridge.plant import Plant
-from sim_bridge.plant_spec import load_plant_spec
-from trainer.export import ExportRecord, export_policy
-from trainer.imitation import lstmsnn
-from trainer.imitation.train import Hyperparameters, fit, load_runs, sample_weights, split
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = [str(ROOT / "data" / f"pm_{p}.npz") for p in ("jump", "sine", "sine_and_jump")]
@@ -118,7 +117,7 @@ def train_variant(name: str, data: list[str], out_dir: Path) -> tuple[Path, floa
 
 
 def evaluate(model: str) -> list[dict]:
-    from neuroctl.cmd_eval import make_controller
+    from neuroctl.trainer.controllers import make_controller
 
     spec = load_plant_spec("paper_machine")
     ctrl = make_controller(model, spec)

@@ -1,7 +1,7 @@
 """Results of the shipped paper-machine imitation models: the tables and figures of docs/imitation.md.
 
 Every run is a shipped ONNX model in the runtime's ``ControllerCore`` (or the MPC teacher), built by
-``neuroctl.cmd_eval.make_controller`` and run by ``sim_bridge.closed_loop.run_closed_loop`` on a
+``trainer.controllers.make_controller`` and run by ``sim_bridge.closed_loop.run_closed_loop`` on a
 fresh seeded ``Plant``: exactly what ``neuroctl eval`` does.  Nothing here imports torch.
 
     .venv/bin/python bench/imitation_results.py               # print the tables
@@ -25,17 +25,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-
-from neuroctl.cmd_eval import make_controller
-from sim_bridge.closed_loop import (
+from neuroctl.runtime.plant_spec import load_plant_spec
+from neuroctl.sim_bridge.closed_loop import (
     OE_TAIL,
     Trajectory,
     run_closed_loop,
     run_metrics,
     setpoint_schedule,
 )
-from sim_bridge.plant import Plant
-from sim_bridge.plant_spec import load_plant_spec
+from neuroctl.sim_bridge.plant import Plant
+from neuroctl.trainer.controllers import make_controller
 
 ROOT = Path(__file__).resolve().parents[1]
 FIG = ROOT / "docs" / "figures"

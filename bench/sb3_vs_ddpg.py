@@ -28,10 +28,9 @@ from pathlib import Path
 
 import numpy as np
 import torch
-
-from sim_bridge.plant_spec import load_plant_spec
-from trainer.ddpg import PRESETS, train
-from trainer.env import TrackingEnv, closed_loop_batch, limits_for
+from neuroctl.runtime.plant_spec import load_plant_spec
+from neuroctl.trainer.ddpg import PRESETS, train
+from neuroctl.trainer.env import TrackingEnv, closed_loop_batch, limits_for
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -11,7 +11,7 @@ import argparse
 import importlib
 import sys
 
-from runtime.yamlconf import UserError
+from neuroctl.runtime.yamlconf import UserError
 
 # (subcommand, module) in the order --help lists them.
 COMMANDS = [

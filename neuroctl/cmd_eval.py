@@ -57,7 +57,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def parse_tuple(text: str, n: int, what: str, per: str = "output") -> list[float]:
     """'2' or '2,2.5' -> exactly n floats, one per output (or per input)."""
-    from runtime.yamlconf import UserError
+    from neuroctl.runtime.yamlconf import UserError
 
     try:
         values = [float(v) for v in text.split(",")]
@@ -72,7 +72,7 @@ def parse_tuple(text: str, n: int, what: str, per: str = "output") -> list[float
 
 
 def check_in_range(values: list[float], spec, what: str) -> None:
-    from runtime.yamlconf import UserError
+    from neuroctl.runtime.yamlconf import UserError
 
     for i, v in enumerate(values):
         lo, hi = float(spec.y_min[i]), float(spec.y_max[i])
@@ -81,39 +81,19 @@ def check_in_range(values: list[float], spec, what: str) -> None:
                             f"[{lo:g}, {hi:g}]")
 
 
-def make_controller(model: str, spec):
-    """The MPC teacher or an ONNX model in the runtime's controller core; both take reset/update."""
-    from pathlib import Path
-
-    from runtime.yamlconf import UserError
-
-    if model == "mpc":
-        from trainer.mpc import MPC
-
-        return MPC(spec).setup()
-    path = Path(model)
-    if path.suffix != ".onnx" and not path.name.endswith(".manifest.json"):
-        raise UserError(f"--model {model!r}: expected 'mpc' or a path to an .onnx model")
-    if not path.exists():
-        raise UserError(f"--model {model!r}: no such file")
-    manifest = path.with_name(path.name[:-len(".onnx")] + ".manifest.json") if path.suffix == ".onnx" else path
-    if not manifest.exists():
-        raise UserError(f"--model {model!r}: its manifest {manifest.name} is missing beside it "
-                        "(export writes both; see docs/manifest.md)")
-    from runtime.controller import ControllerCore
-
-    # ControllerCore.from_manifest raises ConfigError (a UserError) for a bad manifest, a sha256
-    # mismatch, an unreadable graph or another plant than the manifest's.
-    return ControllerCore.from_manifest(path, plant_spec=spec)
-
-
 def main(args: argparse.Namespace) -> int:
     import json
 
-    from runtime.yamlconf import UserError
-    from sim_bridge.closed_loop import plot_trajectories, report, run_closed_loop, run_metrics, setpoint_schedule
-    from sim_bridge.plant import Plant
-    from sim_bridge.plant_spec import load_plant_spec
+    from neuroctl.runtime.plant_spec import load_plant_spec
+    from neuroctl.runtime.yamlconf import UserError
+    from neuroctl.sim_bridge.closed_loop import (
+        plot_trajectories,
+        report,
+        run_closed_loop,
+        run_metrics,
+        setpoint_schedule,
+    )
+    from neuroctl.sim_bridge.plant import Plant
 
     spec = load_plant_spec(args.plant)
     if args.steps < 1:
@@ -133,6 +113,8 @@ def main(args: argparse.Namespace) -> int:
         if var is not None and var < 0:
             raise UserError(f"{name} is a variance and must be >= 0, got {var:g}")
 
+    from neuroctl.trainer.controllers import make_controller
+
     controller = make_controller(args.model, spec)
     runs, trajs = [], []
     for sp in setpoints:
@@ -151,7 +133,7 @@ def main(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(rep))
     else:
-        from sim_bridge.closed_loop import format_table
+        from neuroctl.sim_bridge.closed_loop import format_table
 
         print(format_table(rep))
         if args.plot:

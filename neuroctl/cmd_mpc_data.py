@@ -57,9 +57,9 @@ def main(args: argparse.Namespace) -> int:
     import sys
     import time
 
-    from runtime.yamlconf import UserError
-    from trainer.mpc import MPCSettings
-    from trainer.mpc_data import DEFAULT_OUTPUT_VARIANCE, generate, save_dataset
+    from neuroctl.runtime.yamlconf import UserError
+    from neuroctl.trainer.mpc import MPCSettings
+    from neuroctl.trainer.mpc_data import DEFAULT_OUTPUT_VARIANCE, generate, save_dataset
 
     overrides = {k: v for k, v in (("horizon", args.horizon), ("control_horizon", args.control_horizon),
                                    ("w_y", args.w_y), ("w_du", args.w_du)) if v is not None}

@@ -6,7 +6,7 @@ import argparse
 
 HELP = "list the plant descriptions: sizes, sample time, bounds, ranges"
 DESCRIPTION = """\
-List the plants in sim_bridge/plants/ (or describe one YAML file given by path).
+List the plants in runtime/plants/ (or describe one YAML file given by path).
 
 Every command that takes --plant accepts one of these names or a path to your own YAML file;
 the format is documented in docs/plants.md.
@@ -30,8 +30,8 @@ def _fmt(v) -> str:
 def main(args: argparse.Namespace) -> int:
     import json
 
-    from sim_bridge.plant import discrete_model
-    from sim_bridge.plant_spec import load_plant_spec, plant_names
+    from neuroctl.runtime.plant_spec import load_plant_spec, plant_names
+    from neuroctl.sim_bridge.plant import discrete_model
 
     rows = []
     for name in args.plants or plant_names():

@@ -75,8 +75,8 @@ def main(args: argparse.Namespace) -> int:
     import sys
     import threading
 
-    from runtime.deploy import load_deploy, make_transport
-    from runtime.yamlconf import UserError
+    from neuroctl.runtime.deploy import load_deploy, make_transport
+    from neuroctl.runtime.yamlconf import UserError
 
     cfg = load_deploy(args.config)
     if args.max_steps is not None and args.max_steps < 1:
@@ -84,7 +84,7 @@ def main(args: argparse.Namespace) -> int:
     try:
         transport = make_transport(cfg)
     except ModuleNotFoundError as exc:
-        if exc.name != "runtime.transport.config":
+        if exc.name != "neuroctl.runtime.transport.config":
             raise
         raise UserError("this build has no transport layer (runtime/transport/config.py is missing)") from None
 
@@ -105,7 +105,7 @@ def main(args: argparse.Namespace) -> int:
         print(f"  transport  {type(transport).__name__} (not opened)")
         return 0
 
-    from runtime.loop import build_loop
+    from neuroctl.runtime.loop import build_loop
 
     printer = (lambda rec: print(json.dumps(rec), flush=True)) if args.print_status else None
     loop = build_loop(cfg, transport, on_status=printer)

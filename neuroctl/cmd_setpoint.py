@@ -41,7 +41,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def parse_values(text: str) -> list[float]:
     import math
 
-    from runtime.yamlconf import UserError
+    from neuroctl.runtime.yamlconf import UserError
 
     try:
         values = [float(v) for v in text.split(",")]
@@ -57,8 +57,8 @@ def main(args: argparse.Namespace) -> int:
     import sys
     import time
 
+    from neuroctl.runtime.yamlconf import UserError
     from neuroctl.transport_args import make_transport
-    from runtime.yamlconf import UserError
 
     values = parse_values(args.value)
     if not args.timeout > 0:

@@ -68,9 +68,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def plant_from_args(args: argparse.Namespace):
     """The plant description, the Plant and the start output that --plant, --y0, --gain-scale ... ask for."""
     from neuroctl.cmd_eval import check_in_range, parse_tuple
-    from runtime.yamlconf import UserError
-    from sim_bridge.plant import Plant
-    from sim_bridge.plant_spec import load_plant_spec
+    from neuroctl.runtime.plant_spec import load_plant_spec
+    from neuroctl.runtime.yamlconf import UserError
+    from neuroctl.sim_bridge.plant import Plant
 
     spec = load_plant_spec(args.plant)
     y0 = None
@@ -95,9 +95,9 @@ def main(args: argparse.Namespace) -> int:
     import signal
     import threading
 
+    from neuroctl.runtime.yamlconf import UserError
+    from neuroctl.sim_bridge.bridge import BridgeError, PlantBridge, save_record
     from neuroctl.transport_args import make_transport
-    from runtime.yamlconf import UserError
-    from sim_bridge.bridge import BridgeError, PlantBridge, save_record
 
     if args.steps is not None and args.steps < 1:
         raise UserError(f"--steps must be at least 1, got {args.steps}")

@@ -66,10 +66,10 @@ def main(args: argparse.Namespace) -> int:
     import numpy as np
     import torch
 
-    from runtime.yamlconf import UserError
-    from sim_bridge.plant_spec import load_plant_spec
-    from trainer.ddpg import PRESETS, train
-    from trainer.export import ExportRecord, export_policy
+    from neuroctl.runtime.plant_spec import load_plant_spec
+    from neuroctl.runtime.yamlconf import UserError
+    from neuroctl.trainer.ddpg import PRESETS, train
+    from neuroctl.trainer.export import ExportRecord, export_policy
 
     spec = load_plant_spec(args.plant)
     preset = args.preset or (spec.name if spec.name in PRESETS else "paper")

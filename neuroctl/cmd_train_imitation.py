@@ -58,7 +58,7 @@ def command_line(args: argparse.Namespace) -> str:
 
 
 def main(args: argparse.Namespace) -> int:
-    from runtime.yamlconf import UserError
+    from neuroctl.runtime.yamlconf import UserError
 
     for flag, value in (("--epochs", args.epochs), ("--window", args.window), ("--batch-size", args.batch_size)):
         if value is not None and value < 1:
@@ -68,7 +68,7 @@ def main(args: argparse.Namespace) -> int:
     if not args.out.endswith(".onnx"):
         raise UserError(f"--out must name an .onnx file, got {args.out!r}")
 
-    from trainer.imitation.train import Hyperparameters, train_imitation
+    from neuroctl.trainer.imitation.train import Hyperparameters, train_imitation
 
     hp = Hyperparameters.for_arch(args.arch, seed=args.seed, window=args.window, epochs=args.epochs,
                                   batch_size=args.batch_size, lr=args.lr)

@@ -47,8 +47,8 @@ def transport_section(args: argparse.Namespace) -> dict:
 
 def make_transport(args: argparse.Namespace, role: str, n_u: int, n_y: int):
     """A checked, not yet opened transport for ``role``; a bad option is one ``UserError`` line."""
-    from runtime.transport.config import transport_from_config
-    from runtime.yamlconf import ConfigError, Section, UserError
+    from neuroctl.runtime.transport.config import transport_from_config
+    from neuroctl.runtime.yamlconf import ConfigError, Section, UserError
 
     try:
         return transport_from_config(Section(transport_section(args), "<command line>"), role, n_u, n_y)

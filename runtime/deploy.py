@@ -29,14 +29,20 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
-
-from runtime.controller import FALLBACK_MODES, FallbackPolicy, Limits
-from runtime.manifest import Manifest, check_against_plant, load_manifest, manifest_path_for, open_verified_session
-from runtime.yamlconf import _MISSING, Section, load_yaml
+from neuroctl.runtime.controller import FALLBACK_MODES, FallbackPolicy
+from neuroctl.runtime.limits import Limits
+from neuroctl.runtime.manifest import (
+    Manifest,
+    check_against_plant,
+    load_manifest,
+    manifest_path_for,
+    open_verified_session,
+)
+from neuroctl.runtime.yamlconf import _MISSING, Section, load_yaml
 
 if TYPE_CHECKING:
-    from runtime.transport.base import Transport
-    from sim_bridge.plant_spec import PlantSpec
+    from neuroctl.runtime.plant_spec import PlantSpec
+    from neuroctl.runtime.transport.base import Transport
 
 TOP_KEYS = ("model", "plant", "transport", "bounds", "setpoint", "fallback", "timing", "initial_u", "status")
 TIMING_MODES = ("periodic", "lockstep")
@@ -157,7 +163,7 @@ def parse_deploy(data: dict, path: str | Path, *, verify_model: bool = True) -> 
 
 def make_transport(cfg: DeployConfig) -> Transport:
     """The controller-role transport the deploy file's ``transport`` section describes (not opened)."""
-    from runtime.transport.config import transport_from_config
+    from neuroctl.runtime.transport.config import transport_from_config
 
     return transport_from_config(cfg.transport, "controller", cfg.n_u, cfg.n_y)
 
@@ -173,7 +179,7 @@ def _plant(top: Section, base: Path) -> PlantSpec | None:
         return None
     value = top.get_str("plant")
     # Only numpy + yaml: plant_spec, never sim_bridge.plant (which may pull in python-control).
-    from sim_bridge.plant_spec import PLANTS_DIR, load_plant_spec, plant_names
+    from neuroctl.runtime.plant_spec import PLANTS_DIR, load_plant_spec, plant_names
 
     looks_like_path = value.endswith((".yaml", ".yml")) or "/" in value
     if looks_like_path:

@@ -2,8 +2,8 @@
 
 Library API (``neuroctl run`` uses it; ``neuroctl sil`` runs it in a thread or a subprocess):
 
-    from runtime.deploy import load_deploy
-    from runtime.loop import build_loop
+    from neuroctl.runtime.deploy import load_deploy
+    from neuroctl.runtime.loop import build_loop
 
     cfg = load_deploy("deploy.yaml")               # everything checked before anything starts
     loop = build_loop(cfg)                         # or build_loop(cfg, transport=my_transport)
@@ -63,12 +63,11 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-
-from runtime.controller import ControllerCore
-from runtime.deploy import DeployConfig, SetpointLimits, make_transport
+from neuroctl.runtime.controller import ControllerCore
+from neuroctl.runtime.deploy import DeployConfig, SetpointLimits, make_transport
 
 if TYPE_CHECKING:
-    from runtime.transport.base import Sample, Transport
+    from neuroctl.runtime.transport.base import Sample, Transport
 
 STATUS_FORMAT = "neuroctl.status/1"
 MAX_WAIT_S = 0.05  # longest single wait in wall seconds, so stop() is honoured within ~50 ms

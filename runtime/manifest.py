@@ -25,14 +25,12 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-
-from runtime.features import SIGNALS, FeatureSpec
-from runtime.yamlconf import ConfigError, Section
+from neuroctl.runtime.features import SIGNALS, FeatureSpec
+from neuroctl.runtime.yamlconf import ConfigError, Section
 
 if TYPE_CHECKING:  # only for type hints: the runtime never needs a plant description
     import onnxruntime
-
-    from sim_bridge.plant_spec import PlantSpec
+    from neuroctl.runtime.plant_spec import PlantSpec
 
 MANIFEST_FORMAT = "neuroctl.manifest/1"
 MANIFEST_SUFFIX = ".manifest.json"

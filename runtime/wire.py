@@ -27,8 +27,7 @@ import zlib
 from dataclasses import dataclass
 
 import numpy as np
-
-from runtime.transport.base import Sample
+from neuroctl.runtime.transport.base import Sample
 
 MAGIC = b"NC"
 VERSION = 1

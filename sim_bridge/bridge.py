@@ -20,10 +20,9 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
-
-from runtime.transport.base import Transport
-from sim_bridge.closed_loop import Trajectory
-from sim_bridge.plant import Plant
+from neuroctl.runtime.transport.base import Transport
+from neuroctl.sim_bridge.closed_loop import Trajectory
+from neuroctl.sim_bridge.plant import Plant
 
 RETRY_S = 0.2             # re-publish y[k] after this long without u[k]
 FIRST_REPLY_S = 60.0      # the controller may take this long to start (model checks, imports)

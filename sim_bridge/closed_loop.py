@@ -11,8 +11,7 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
-
-from sim_bridge.plant import Plant
+from neuroctl.sim_bridge.plant import Plant
 
 OE_TAIL = 100  # OE: mean abs error over the last 100 samples ("after the output has converged")
 BOUND_TOL = 1e-9

@@ -14,9 +14,8 @@ so ``reset()`` returns y[0] and each ``step(u[k])`` returns y[k+1].
 from __future__ import annotations
 
 import numpy as np
+from neuroctl.runtime.plant_spec import PlantSpec, TransferElement, load_plant_spec
 from numpy.typing import ArrayLike
-
-from sim_bridge.plant_spec import PlantSpec, TransferElement, load_plant_spec
 
 
 def _element_to_discrete_tf(el: TransferElement, ts: float, continuous: bool) -> tuple[np.ndarray, np.ndarray]:

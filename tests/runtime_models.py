@@ -14,10 +14,9 @@ from pathlib import Path
 
 import numpy as np
 import torch
-
-from runtime.features import FeatureSpec
-from sim_bridge.plant_spec import load_plant_spec
-from trainer.export import ExportRecord, export_policy
+from neuroctl.runtime.features import FeatureSpec
+from neuroctl.runtime.plant_spec import load_plant_spec
+from neuroctl.trainer.export import ExportRecord, export_policy
 
 torch.set_num_threads(1)  # 2 cores shared by several engineers; tiny graphs gain nothing from threads
 

@@ -8,13 +8,12 @@ import threading
 
 import numpy as np
 import pytest
+from neuroctl.runtime.transport.can_transport import CanTransport
+from neuroctl.runtime.transport.zenoh_transport import ZenohTransport
+from neuroctl.sim_bridge.bridge import PlantBridge, load_record
+from neuroctl.sim_bridge.closed_loop import run_closed_loop, setpoint_schedule
+from neuroctl.sim_bridge.plant import Plant
 from transport_helpers import free_endpoint
-
-from runtime.transport.can_transport import CanTransport
-from runtime.transport.zenoh_transport import ZenohTransport
-from sim_bridge.bridge import PlantBridge, load_record
-from sim_bridge.closed_loop import run_closed_loop, setpoint_schedule
-from sim_bridge.plant import Plant
 
 _channels = itertools.count()
 

@@ -8,8 +8,7 @@ import can
 import cantools
 import numpy as np
 import pytest
-
-from runtime.transport.can_transport import DBC_PATH, CanTransport, dbc_for_node, frame_crc
+from neuroctl.runtime.transport.can_transport import DBC_PATH, CanTransport, dbc_for_node, frame_crc
 
 _channels = itertools.count()
 

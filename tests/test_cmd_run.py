@@ -13,10 +13,10 @@ ROOT = Path(__file__).resolve().parents[1]
 BLOCKER = """
 import sys
 class Block:
-    packages = ("torch", "scipy", "control", "matplotlib", "onnx", "trainer", "osqp", "gymnasium")
-    modules = ("sim_bridge.plant", "sim_bridge.closed_loop")
+    packages = ("torch", "scipy", "control", "matplotlib", "onnx", "osqp", "gymnasium")
+    modules = ("neuroctl.trainer", "neuroctl.sim_bridge.plant", "neuroctl.sim_bridge.closed_loop")
     def find_spec(self, name, path=None, target=None):
-        if name.split(".")[0] in self.packages or name in self.modules:
+        if name.split(".")[0] in self.packages or any(name == m or name.startswith(m + ".") for m in self.modules):
             raise ImportError(f"{name} is not on an edge device")
 sys.meta_path.insert(0, Block())
 """

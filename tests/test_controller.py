@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import runtime_models as rm
-
-from runtime.controller import ControllerCore, FallbackPolicy, Limits
-from runtime.features import windows_from_log
-from sim_bridge.closed_loop import run_closed_loop, setpoint_schedule
-from sim_bridge.plant import Plant
-from sim_bridge.plant_spec import load_plant_spec
+from neuroctl.runtime.controller import ControllerCore, FallbackPolicy
+from neuroctl.runtime.features import windows_from_log
+from neuroctl.runtime.limits import Limits
+from neuroctl.runtime.plant_spec import load_plant_spec
+from neuroctl.sim_bridge.closed_loop import run_closed_loop, setpoint_schedule
+from neuroctl.sim_bridge.plant import Plant
 
 
 def core(model, **kw) -> ControllerCore:

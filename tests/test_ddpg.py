@@ -8,9 +8,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 import torch
-
-from trainer.ddpg import PAPER, PRESETS, OUNoise, ReplayMemory, build_networks, invert_gradients
-from trainer.env import action_bounds
+from neuroctl.trainer.ddpg import PAPER, PRESETS, OUNoise, ReplayMemory, build_networks, invert_gradients
+from neuroctl.trainer.env import action_bounds
 
 P_MIN, P_MAX = torch.tensor([0.0]), torch.tensor([100.0])
 
@@ -94,7 +93,7 @@ def test_paper_defaults_are_the_published_values():
 
 
 def test_bias_free_increment_actor_is_exactly_zero_at_zero_error():
-    from sim_bridge.plant_spec import load_plant_spec
+    from neuroctl.runtime.plant_spec import load_plant_spec
 
     cfg = PRESETS["distillation"]
     spec = load_plant_spec("distillation")
@@ -112,10 +111,10 @@ def test_bias_free_increment_actor_is_exactly_zero_at_zero_error():
 
 
 def test_tiny_training_via_cli_gives_an_actor_the_runtime_runs(tmp_path):
-    from runtime.controller import ControllerCore
-    from sim_bridge.closed_loop import run_closed_loop, run_metrics
-    from sim_bridge.plant import Plant
-    from sim_bridge.plant_spec import load_plant_spec
+    from neuroctl.runtime.controller import ControllerCore
+    from neuroctl.runtime.plant_spec import load_plant_spec
+    from neuroctl.sim_bridge.closed_loop import run_closed_loop, run_metrics
+    from neuroctl.sim_bridge.plant import Plant
 
     out = tmp_path / "siso_tiny.onnx"
     cmd = [sys.executable, "-m", "neuroctl", "train", "ddpg", "--plant", "siso", "--steps", "200", "--seed", "1",
@@ -142,9 +141,9 @@ def test_tiny_training_via_cli_gives_an_actor_the_runtime_runs(tmp_path):
 
 
 def test_export_parity_of_the_distillation_actor(tmp_path):
-    from runtime.controller import ControllerCore
-    from sim_bridge.plant_spec import load_plant_spec
-    from trainer.export import ExportRecord, export_policy
+    from neuroctl.runtime.controller import ControllerCore
+    from neuroctl.runtime.plant_spec import load_plant_spec
+    from neuroctl.trainer.export import ExportRecord, export_policy
 
     cfg = PRESETS["distillation"]
     spec = load_plant_spec("distillation")

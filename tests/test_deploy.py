@@ -8,9 +8,8 @@ import numpy as np
 import pytest
 import runtime_models as rm
 import yaml
-
-from runtime.deploy import load_deploy, make_transport
-from runtime.yamlconf import ConfigError
+from neuroctl.runtime.deploy import load_deploy, make_transport
+from neuroctl.runtime.yamlconf import ConfigError
 
 
 @pytest.fixture

@@ -3,10 +3,9 @@
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
-
-from runtime.features import FeatureSpec, History, windows_from_log
-from sim_bridge.plant import Plant
-from trainer.env import (
+from neuroctl.runtime.features import FeatureSpec, History, windows_from_log
+from neuroctl.sim_bridge.plant import Plant
+from neuroctl.trainer.env import (
     BatchFeatures,
     TaskConfig,
     TrackingEnv,
@@ -105,7 +104,7 @@ def test_limit_rule_is_the_runtimes():
 
 
 def test_closed_loop_batch_matches_run_closed_loop_with_a_linear_policy():
-    from sim_bridge.closed_loop import run_closed_loop
+    from neuroctl.sim_bridge.closed_loop import run_closed_loop
 
     fs = FeatureSpec(("e",), 1, 1, 1)
 

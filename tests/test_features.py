@@ -2,8 +2,7 @@
 
 import numpy as np
 import pytest
-
-from runtime.features import FeatureSpec, History, windows_from_log
+from neuroctl.runtime.features import FeatureSpec, History, windows_from_log
 
 
 @pytest.mark.parametrize("signals", [("u_prev", "y", "y_sp"), ("y", "e", "e_int", "u_prev"), ("e",)])

@@ -17,14 +17,15 @@ torch = pytest.importorskip("torch")
 pytest.importorskip("onnxruntime")
 pytest.importorskip("osqp")
 
+from neuroctl.runtime.controller import ControllerCore  # noqa: E402
+from neuroctl.runtime.features import FeatureSpec  # noqa: E402
+from neuroctl.runtime.plant_spec import load_plant_spec  # noqa: E402
+from neuroctl.sim_bridge.closed_loop import run_closed_loop, run_metrics, setpoint_schedule  # noqa: E402
+from neuroctl.sim_bridge.plant import Plant  # noqa: E402
+from neuroctl.trainer.export import ExportRecord, export_policy, sha256_file  # noqa: E402
+from neuroctl.trainer.imitation.train import ARCHS  # noqa: E402
+
 from neuroctl.cli import main as cli  # noqa: E402
-from runtime.controller import ControllerCore  # noqa: E402
-from runtime.features import FeatureSpec  # noqa: E402
-from sim_bridge.closed_loop import run_closed_loop, run_metrics, setpoint_schedule  # noqa: E402
-from sim_bridge.plant import Plant  # noqa: E402
-from sim_bridge.plant_spec import load_plant_spec  # noqa: E402
-from trainer.export import ExportRecord, export_policy, sha256_file  # noqa: E402
-from trainer.imitation.train import ARCHS  # noqa: E402
 
 PLANT = "paper_machine"
 

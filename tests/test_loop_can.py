@@ -8,14 +8,13 @@ from pathlib import Path
 
 import numpy as np
 import runtime_models as rm
-
-from runtime.controller import ControllerCore
-from runtime.deploy import load_deploy
-from runtime.loop import build_loop
-from runtime.transport.can_transport import CanTransport
-from sim_bridge.closed_loop import run_closed_loop, setpoint_schedule
-from sim_bridge.plant import Plant
-from sim_bridge.plant_spec import load_plant_spec
+from neuroctl.runtime.controller import ControllerCore
+from neuroctl.runtime.deploy import load_deploy
+from neuroctl.runtime.loop import build_loop
+from neuroctl.runtime.plant_spec import load_plant_spec
+from neuroctl.runtime.transport.can_transport import CanTransport
+from neuroctl.sim_bridge.closed_loop import run_closed_loop, setpoint_schedule
+from neuroctl.sim_bridge.plant import Plant
 
 
 def test_lockstep_over_can_reproduces_the_offline_closed_loop(tmp_path: Path):

@@ -8,10 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 import runtime_models as rm
-
-from runtime.manifest import check_against_plant, load_manifest, manifest_path_for, open_verified_session
-from runtime.yamlconf import ConfigError
-from sim_bridge.plant_spec import load_plant_spec
+from neuroctl.runtime.manifest import check_against_plant, load_manifest, manifest_path_for, open_verified_session
+from neuroctl.runtime.plant_spec import load_plant_spec
+from neuroctl.runtime.yamlconf import ConfigError
 
 
 @pytest.fixture
@@ -168,7 +167,7 @@ def test_plant_mismatch_is_refused(model: Path):
 
 def test_plant_size_mismatch_is_refused(tmp_path: Path):
     plant_yaml = tmp_path / "siso2.yaml"
-    text = (Path(__file__).parents[1] / "sim_bridge/plants/siso.yaml").read_text()
+    text = (Path(__file__).parents[1] / "runtime/plants/siso.yaml").read_text()
     plant_yaml.write_text(text.replace("outputs: [y]", "outputs: [y, y2]")
                           .replace("  min: [0.0]\n  max: [10.0]", "  min: [0.0, 0.0]\n  max: [10.0, 10.0]")
                           .replace("output_variance: [0.0]", "output_variance: [0.0, 0.0]")

@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from sim_bridge.closed_loop import count_bound_violations, run_closed_loop, run_metrics, setpoint_schedule
-from sim_bridge.plant import Plant, discrete_model
-from sim_bridge.plant_spec import load_plant_spec
-from trainer.mpc import MPC, MPCSettings
+from neuroctl.runtime.plant_spec import load_plant_spec
+from neuroctl.sim_bridge.closed_loop import count_bound_violations, run_closed_loop, run_metrics, setpoint_schedule
+from neuroctl.sim_bridge.plant import Plant, discrete_model
+from neuroctl.trainer.mpc import MPC, MPCSettings
 
 PM = load_plant_spec("paper_machine")
 

@@ -11,14 +11,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from runtime.yamlconf import UserError
-from sim_bridge.closed_loop import run_closed_loop
-from sim_bridge.plant import Plant
-from sim_bridge.plant_spec import load_plant_spec
-from trainer.mpc import MPC
-from trainer.mpc_data import Dataset, generate, load_dataset, save_dataset
-from trainer.setpoints import hold_range, make_profile
+from neuroctl.runtime.plant_spec import load_plant_spec
+from neuroctl.runtime.yamlconf import UserError
+from neuroctl.sim_bridge.closed_loop import run_closed_loop
+from neuroctl.sim_bridge.plant import Plant
+from neuroctl.trainer.mpc import MPC
+from neuroctl.trainer.mpc_data import Dataset, generate, load_dataset, save_dataset
+from neuroctl.trainer.setpoints import hold_range, make_profile
 
 PM = load_plant_spec("paper_machine")
 

@@ -5,9 +5,8 @@ from __future__ import annotations
 import control
 import numpy as np
 import pytest
-
-from sim_bridge.plant import Plant, discrete_model
-from sim_bridge.plant_spec import load_plant_spec
+from neuroctl.runtime.plant_spec import load_plant_spec
+from neuroctl.sim_bridge.plant import Plant, discrete_model
 
 
 def simulate(plant: Plant, u: np.ndarray) -> np.ndarray:

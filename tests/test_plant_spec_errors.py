@@ -9,9 +9,8 @@ from pathlib import Path
 
 import pytest
 import yaml
-
-from runtime.yamlconf import ConfigError
-from sim_bridge.plant_spec import PLANTS_DIR, load_plant_spec
+from neuroctl.runtime.plant_spec import PLANTS_DIR, load_plant_spec
+from neuroctl.runtime.yamlconf import ConfigError
 
 BASE = yaml.safe_load((PLANTS_DIR / "paper_machine.yaml").read_text())
 COLUMN = yaml.safe_load((PLANTS_DIR / "distillation.yaml").read_text())

@@ -4,11 +4,10 @@ from pathlib import Path
 
 import pytest
 import yaml
-
-from runtime.transport.can_transport import CanTransport
-from runtime.transport.config import transport_from_config
-from runtime.transport.zenoh_transport import ZenohTransport
-from runtime.yamlconf import ConfigError, Section
+from neuroctl.runtime.transport.can_transport import CanTransport
+from neuroctl.runtime.transport.config import transport_from_config
+from neuroctl.runtime.transport.zenoh_transport import ZenohTransport
+from neuroctl.runtime.yamlconf import ConfigError, Section
 
 
 def build(data: dict, role: str = "controller", n_u: int = 1, n_y: int = 1):

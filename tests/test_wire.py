@@ -6,8 +6,7 @@ import zlib
 
 import numpy as np
 import pytest
-
-from runtime import wire
+from neuroctl.runtime import wire
 
 
 @pytest.mark.parametrize("values", [[4.2], [1 / 3, -2.5e-300], [math.pi, 1e308, -0.0, 5e-324, 7.0]])

@@ -7,10 +7,9 @@ import sys
 
 import numpy as np
 import pytest
+from neuroctl.runtime import wire
+from neuroctl.runtime.transport.zenoh_transport import ZenohTransport
 from transport_helpers import RawZenoh, deliver, free_endpoint, until
-
-from runtime import wire
-from runtime.transport.zenoh_transport import ZenohTransport
 
 
 @pytest.fixture

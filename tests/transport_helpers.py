@@ -42,8 +42,7 @@ class RawZenoh:
 
     def __init__(self, endpoint: str) -> None:
         import zenoh
-
-        from runtime.transport.zenoh_transport import zenoh_config
+        from neuroctl.runtime.transport.zenoh_transport import zenoh_config
 
         self.session = zenoh.open(zenoh_config([], [endpoint]))
         self.publishers: dict[str, object] = {}
@@ -67,10 +66,9 @@ def small_model(plant: str = "siso") -> Path:
     a non-linear term, so a parity test exercises a real graph, not an affine map.
     """
     import torch
-
-    from runtime.features import FeatureSpec
-    from sim_bridge.plant_spec import load_plant_spec
-    from trainer.export import ExportRecord, export_policy
+    from neuroctl.runtime.features import FeatureSpec
+    from neuroctl.runtime.plant_spec import load_plant_spec
+    from neuroctl.trainer.export import ExportRecord, export_policy
 
     torch.set_num_threads(1)  # 2 shared cores; a tiny graph gains nothing from threads
     spec = load_plant_spec(plant)
@@ -100,6 +98,6 @@ def small_model(plant: str = "siso") -> Path:
 
 
 def _dc_gain(plant: str) -> np.ndarray:
-    from sim_bridge.plant import Plant
+    from neuroctl.sim_bridge.plant import Plant
 
     return Plant(plant).dc_gain()

@@ -28,11 +28,10 @@ from typing import Any
 import numpy as np
 import torch
 import torch.nn as nn
-
-from runtime.features import FeatureSpec
-from sim_bridge.plant import Plant
-from sim_bridge.plant_spec import PlantSpec, load_plant_spec
-from trainer.env import TaskConfig, TrackingVecEnv, closed_loop_batch, limits_for
+from neuroctl.runtime.features import FeatureSpec
+from neuroctl.runtime.plant_spec import PlantSpec, load_plant_spec
+from neuroctl.sim_bridge.plant import Plant
+from neuroctl.trainer.env import TaskConfig, TrackingVecEnv, closed_loop_batch, limits_for
 
 # ----------------------------------------------------------------------------------------------
 # Hyperparameters
@@ -643,7 +642,7 @@ def train(cfg: DDPGConfig, plant: PlantSpec | str, *, device: str = "cpu", log_p
     # Representative windows for the export's parity check: the best actor's own eval runs.
     run = closed_loop_batch(actor_policy(out_actor), spec, features, cfg.action_kind,
                             np.array(cfg.eval_setpoints, float), steps=min(cfg.eval_steps, 300), limits=limits)
-    from runtime.features import windows_from_log
+    from neuroctl.runtime.features import windows_from_log
 
     u_rest = Plant(spec).steady_input(spec.y0)[0]
     for j in range(run["y"].shape[1]):

@@ -28,11 +28,10 @@ from dataclasses import dataclass
 
 import gymnasium as gym
 import numpy as np
-
-from runtime.features import FeatureSpec
-from sim_bridge.closed_loop import OE_TAIL
-from sim_bridge.plant import Plant
-from sim_bridge.plant_spec import PlantSpec, load_plant_spec
+from neuroctl.runtime.features import FeatureSpec
+from neuroctl.runtime.plant_spec import PlantSpec, load_plant_spec
+from neuroctl.sim_bridge.closed_loop import OE_TAIL
+from neuroctl.sim_bridge.plant import Plant
 
 ACTION_KINDS = ("absolute", "increment")
 

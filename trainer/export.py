@@ -18,12 +18,11 @@ from typing import Any
 
 import numpy as np
 import torch
-
-from runtime.features import FeatureSpec
+from neuroctl.runtime.features import FeatureSpec
 
 # The runtime is the reader of what we write: share its names and hashing, not a copy of them.
-from runtime.manifest import MANIFEST_FORMAT, manifest_path_for, sha256_file  # noqa: F401 (re-exported)
-from sim_bridge.plant_spec import PlantSpec
+from neuroctl.runtime.manifest import MANIFEST_FORMAT, manifest_path_for, sha256_file  # noqa: F401 (re-exported)
+from neuroctl.runtime.plant_spec import PlantSpec
 
 OPSET = 17
 INPUT_NAME, OUTPUT_NAME = "features", "action"

@@ -28,10 +28,9 @@ import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
+from neuroctl.runtime.plant_spec import PlantSpec, load_plant_spec
+from neuroctl.sim_bridge.plant import discrete_model
 from numpy.typing import ArrayLike
-
-from sim_bridge.plant import discrete_model
-from sim_bridge.plant_spec import PlantSpec, load_plant_spec
 
 
 @dataclass

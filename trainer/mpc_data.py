@@ -22,12 +22,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-from runtime.yamlconf import UserError
-from sim_bridge.plant import Plant
-from sim_bridge.plant_spec import PlantSpec, load_plant_spec
-from trainer.mpc import MPC, MPCSettings
-from trainer.setpoints import make_profile
+from neuroctl.runtime.plant_spec import PlantSpec, load_plant_spec
+from neuroctl.runtime.yamlconf import UserError
+from neuroctl.sim_bridge.plant import Plant
+from neuroctl.trainer.mpc import MPC, MPCSettings
+from neuroctl.trainer.setpoints import make_profile
 
 FORMAT = "neuroctl.mpc-data/1"
 # "Small Gaussian output noise" (thesis), as a variance: sigma = 0.01, a few thousandths of the

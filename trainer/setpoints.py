@@ -20,10 +20,9 @@ import math
 from collections.abc import Callable
 
 import numpy as np
-
-from runtime.yamlconf import UserError
-from sim_bridge.plant import discrete_model
-from sim_bridge.plant_spec import PlantSpec
+from neuroctl.runtime.plant_spec import PlantSpec
+from neuroctl.runtime.yamlconf import UserError
+from neuroctl.sim_bridge.plant import discrete_model
 
 PERIOD_RANGE = (10.0, 1000.0)       # sine periods, samples (thesis)
 PUBLISHED_LEVELS = {"paper_machine": (0.2, 3.0)}  # |level| in [lo, hi], either sign

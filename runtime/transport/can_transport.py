@@ -22,10 +22,9 @@ import zlib
 from pathlib import Path
 
 import numpy as np
-
-from runtime.transport.base import ROLES, Counters, Sample, Transport
-from runtime.transport.errors import TransportOpenError
-from runtime.transport.sequence import LinkStats, ReplyCache, SequenceGate, new_stream_id
+from neuroctl.runtime.transport.base import ROLES, Counters, Sample, Transport
+from neuroctl.runtime.transport.errors import TransportOpenError
+from neuroctl.runtime.transport.sequence import LinkStats, ReplyCache, SequenceGate, new_stream_id
 
 DBC_PATH = Path(__file__).resolve().parents[1] / "neuroctl.dbc"
 MESSAGE_FOR_KIND = {"y": "NC_Y", "u": "NC_U", "setpoint": "NC_SETPOINT"}

@@ -17,8 +17,8 @@ from __future__ import annotations
 
 import re
 
-from runtime.transport.base import ROLES, Transport
-from runtime.yamlconf import _MISSING, Section
+from neuroctl.runtime.transport.base import ROLES, Transport
+from neuroctl.runtime.yamlconf import _MISSING, Section
 
 KINDS = ("zenoh", "can")
 ZENOH_KEYS = ("kind", "prefix", "mode", "listen", "connect", "multicast_scouting")
@@ -51,7 +51,7 @@ def _kind(section: Section) -> str:
 
 
 def _zenoh(section: Section, role: str, n_u: int, n_y: int) -> Transport:
-    from runtime.transport.zenoh_transport import DEFAULT_ENDPOINT, DEFAULT_PREFIX, ZenohTransport
+    from neuroctl.runtime.transport.zenoh_transport import DEFAULT_ENDPOINT, DEFAULT_PREFIX, ZenohTransport
 
     section.unknown_keys(ZENOH_KEYS + ("type",))
     prefix = section.get_str("prefix", DEFAULT_PREFIX)
@@ -94,7 +94,7 @@ def _endpoints(section: Section, name: str) -> list[str] | None:
 
 
 def _can(section: Section, role: str, n_u: int, n_y: int) -> Transport:
-    from runtime.transport.can_transport import INTERFACES, MAX_NODE_ID, MAX_VALUES, CanTransport
+    from neuroctl.runtime.transport.can_transport import INTERFACES, MAX_NODE_ID, MAX_VALUES, CanTransport
 
     section.unknown_keys(CAN_KEYS + ("type",))
     if max(n_u, n_y) > MAX_VALUES:

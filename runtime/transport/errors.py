@@ -6,7 +6,7 @@ Received data never raises; it is counted (see ``runtime.transport.base``).
 
 from __future__ import annotations
 
-from runtime.yamlconf import UserError
+from neuroctl.runtime.yamlconf import UserError
 
 
 class TransportOpenError(UserError):

@@ -18,11 +18,10 @@ import time
 from collections.abc import Sequence
 
 import numpy as np
-
-from runtime import wire
-from runtime.transport.base import ROLES, Counters, Sample, Transport
-from runtime.transport.errors import TransportOpenError
-from runtime.transport.sequence import LinkStats, ReplyCache, SequenceGate, new_stream_id
+from neuroctl.runtime import wire
+from neuroctl.runtime.transport.base import ROLES, Counters, Sample, Transport
+from neuroctl.runtime.transport.errors import TransportOpenError
+from neuroctl.runtime.transport.sequence import LinkStats, ReplyCache, SequenceGate, new_stream_id
 
 DEFAULT_PREFIX = "neuroctl"
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"

@@ -18,15 +18,14 @@ from types import ModuleType
 
 import numpy as np
 import torch
+from neuroctl.runtime.features import FeatureSpec, windows_from_log
+from neuroctl.runtime.plant_spec import PlantSpec, load_plant_spec
+from neuroctl.runtime.yamlconf import UserError
+from neuroctl.trainer.export import ExportRecord, export_policy, sha256_file
+from neuroctl.trainer.imitation import lstm as lstm_arch
+from neuroctl.trainer.imitation import lstmsnn as lstmsnn_arch
+from neuroctl.trainer.imitation import nn as nn_arch
 from tqdm import tqdm
-
-from runtime.features import FeatureSpec, windows_from_log
-from runtime.yamlconf import UserError
-from sim_bridge.plant_spec import PlantSpec, load_plant_spec
-from trainer.export import ExportRecord, export_policy, sha256_file
-from trainer.imitation import lstm as lstm_arch
-from trainer.imitation import lstmsnn as lstmsnn_arch
-from trainer.imitation import nn as nn_arch
 
 ARCHS: dict[str, ModuleType] = {"lstmsnn": lstmsnn_arch, "nn": nn_arch, "lstm": lstm_arch}
 
@@ -84,7 +83,7 @@ class Run:
 def _read_dataset(path: str, plant: PlantSpec) -> Run:
     """One ``neuroctl mpc-data`` file, checked by ``trainer.mpc_data.load_dataset``: a missing,
     truncated or foreign file, or one made on another plant, is a UserError naming the file."""
-    from trainer.mpc_data import load_dataset
+    from neuroctl.trainer.mpc_data import load_dataset
 
     ds = load_dataset(path, plant=plant)
     return Run(str(path), sha256_file(path), ds.u, ds.y, ds.y_sp, ds.u_init, ds.meta)

@@ -1,4 +1,4 @@
-"""Plant descriptions: YAML files in ``sim_bridge/plants/`` read into a validated ``PlantSpec``.
+"""Plant descriptions: YAML files in ``runtime/plants/`` read into a validated ``PlantSpec``.
 
 The format is documented in ``docs/plants.md``.  Three model types are accepted:
 
@@ -18,8 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-from runtime.yamlconf import ConfigError, Section, load_yaml
+from neuroctl.runtime.yamlconf import ConfigError, Section, load_yaml
 
 PLANTS_DIR = Path(__file__).parent / "plants"
 MODEL_TYPES = ("discrete_tf", "continuous_tf", "state_space")
