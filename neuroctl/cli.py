@@ -23,6 +23,7 @@ COMMANDS = [
     ("sim", "neuroctl.cmd_sim"),
     ("run", "neuroctl.cmd_run"),
     ("setpoint", "neuroctl.cmd_setpoint"),
+    ("keygen", "neuroctl.cmd_keygen"),
 ]
 
 EPILOG = """\
@@ -88,7 +89,7 @@ def main(argv: list[str] | None = None) -> int:
     except ModuleNotFoundError as exc:
         extra = {"torch": "train", "osqp": "train", "gymnasium": "train", "scipy": "sim", "control": "sim",
                  "onnxruntime": "runtime", "zenoh": "runtime", "can": "runtime", "cantools": "runtime",
-                 "matplotlib": "sim", "tqdm": "train"}.get((exc.name or "").split(".")[0])
+                 "matplotlib": "sim", "tqdm": "train", "cryptography": "runtime"}.get((exc.name or "").split(".")[0])
         if extra is None:
             raise
         print(f"neuroctl {args.command}: error: this command needs '{exc.name}', which is not installed; "

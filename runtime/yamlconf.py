@@ -7,6 +7,7 @@ prints ``ConfigError`` as one line and exits 2; no traceback is shown for a user
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 from typing import Any
@@ -46,6 +47,33 @@ def load_yaml(path: str | Path) -> dict[str, Any]:
         raise ConfigError(path, "<file>", where, f"valid YAML ({exc.__class__.__name__})") from None
     if not isinstance(data, dict):
         raise ConfigError(path, "<top level>", data, "a mapping of keys to values")
+    return data
+
+
+def load_json(path: str | Path, what: str = "JSON file") -> dict[str, Any]:
+    """Read a JSON object, turning I/O and syntax problems and duplicate keys into ``ConfigError``."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(path, "<file>", str(path), f"a readable {what} ({getattr(exc, 'strerror', exc)})") from None
+
+    def no_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        for k, v in pairs:
+            if k in out:
+                raise ConfigError(path, k, v, "each key once (this key appears twice in one object)")
+            out[k] = v
+        return out
+
+    try:
+        data = json.loads(text, object_pairs_hook=no_duplicates)
+    except json.JSONDecodeError as exc:
+        raise ConfigError(path, "<file>", f"line {exc.lineno}", f"valid JSON ({exc.msg})") from None
+    except (RecursionError, ValueError) as exc:
+        raise ConfigError(path, "<file>", str(path), f"valid JSON ({type(exc).__name__})") from None
+    if not isinstance(data, dict):
+        raise ConfigError(path, "<top level>", data, f"a JSON object ({what})")
     return data
 
 
