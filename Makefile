@@ -14,7 +14,7 @@ DEMO_VENV := .venv-demo
 RUNTIME_VENV := .venv-runtime
 PIP_FLAGS ?= --disable-pip-version-check -q
 
-.PHONY: demo test lint bench models-imitation models-ddpg check-runtime-only clean
+.PHONY: demo test lint bench models-imitation models-ddpg models-metadata check-runtime-only clean
 
 demo: $(DEMO_VENV)/.installed
 	@mkdir -p out
@@ -46,6 +46,10 @@ models-imitation: $(DEV_VENV)/.installed
 
 models-ddpg: $(DEV_VENV)/.installed
 	PATH=$(CURDIR)/$(DEV_VENV)/bin:$$PATH bash exported_models/reproduce_ddpg.sh
+
+# Embed each shipped model's manifest in its ONNX metadata_props (re-runnable: no change the 2nd time).
+models-metadata: $(DEV_VENV)/.installed
+	$(DEV_VENV)/bin/python -m neuroctl.trainer.embed_manifest exported_models/*.onnx
 
 $(DEV_VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(DEV_VENV)

@@ -10,6 +10,12 @@ Only onnxruntime reads the graph (its session metadata plus one trial inference)
 package is a training-side dependency that an edge device does not have.  The opset and the
 "no external data" rule are read from the file's protobuf framing with a few lines of code here.
 
+The ONNX file also carries its manifest in ``metadata_props`` (``embedded_metadata`` says which
+keys), so a model file describes itself without its sidecar; the runtime refuses a pair that
+disagrees.  What changes from one run of the same training command to the next (the file's own
+hash, the creation time, wall-clock durations, host figures) stays in the sidecar only, so
+retraining still reproduces the ONNX file byte for byte.
+
     manifest = load_manifest("exported_models/siso_ddpg.onnx")     # or the .manifest.json path
     session = open_verified_session(manifest)                      # sha256 + graph checks
     check_against_plant(manifest, plant_spec)                      # optional: name, ts, sizes, bounds
@@ -44,6 +50,13 @@ PLANT_KEYS = ("name", "ts", "n_u", "n_y", "inputs", "outputs")
 ONNX_KEYS = ("opset", "input", "output", "dtype")
 FEATURE_KEYS = ("signals", "window", "width", "e_int_limit")
 BOUND_KEYS = ("u_min", "u_max", "du_max")
+# metadata_props keys (ONNX: string -> string).  Every key we write starts with "neuroctl".
+META_FORMAT_KEY = "neuroctl.format"
+META_MANIFEST_KEY = "neuroctl.manifest"
+META_PREFIX = "neuroctl"
+# Sidecar-only keys (dotted paths): the sha256 cannot be inside the file it hashes, and the rest
+# differ between two otherwise identical runs.
+SIDECAR_ONLY = ("sha256", "created", "training.duration_s", "training.duration_note", "training.metrics")
 _SHA256 = re.compile(r"^[0-9a-f]{64}$")
 # Relative tolerance when comparing sample times and bounds written as decimal floats in JSON/YAML.
 _TOL = 1e-9
@@ -278,7 +291,70 @@ def open_verified_session(manifest: Manifest, *, intra_op_threads: int = 1) -> o
         raise manifest.error("model_file", manifest.model_path.name,
                              f"a graph onnxruntime can load ({type(exc).__name__}: {str(exc)[:200]})") from None
     check_session_io(manifest, sess)
+    check_embedded_manifest(manifest, sess.get_modelmeta().custom_metadata_map)
     return sess
+
+
+def embedded_manifest(data: dict[str, Any]) -> dict[str, Any]:
+    """The part of a manifest that is embedded in the ONNX file: all but ``SIDECAR_ONLY``."""
+    out = json.loads(json.dumps(data))  # a deep copy that also proves it is plain JSON
+    for dotted in SIDECAR_ONLY:
+        *parents, last = dotted.split(".")
+        d = out
+        for p in parents:
+            d = d.get(p) if isinstance(d, dict) else None
+        if isinstance(d, dict):
+            d.pop(last, None)
+    return out
+
+
+def embedded_metadata(data: dict[str, Any]) -> dict[str, str]:
+    """The ``metadata_props`` entries a model file carries for manifest ``data`` (canonical JSON)."""
+    return {META_FORMAT_KEY: MANIFEST_FORMAT,
+            META_MANIFEST_KEY: json.dumps(embedded_manifest(data), sort_keys=True, separators=(",", ":"))}
+
+
+def check_embedded_manifest(manifest: Manifest, props: dict[str, str]) -> None:
+    """The manifest embedded in the graph's ``metadata_props`` must equal the sidecar's (but ``SIDECAR_ONLY``)."""
+    where = f"{manifest.model_path.name}'s metadata_props"
+    fmt = props.get(META_FORMAT_KEY)
+    text = props.get(META_MANIFEST_KEY)
+    if text is None or fmt is None:
+        raise manifest.error("<embedded manifest>", "<missing>",
+                             f"keys '{META_FORMAT_KEY}' and '{META_MANIFEST_KEY}' in {where} (an export from "
+                             "before models carried their manifest: re-export it, or embed it with "
+                             "'python -m neuroctl.trainer.embed_manifest MODEL.onnx')")
+    if fmt != MANIFEST_FORMAT:
+        raise manifest.error("format", manifest.raw.get("format"), f"'{fmt}', the format in {where}")
+    try:
+        inside = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise manifest.error("<embedded manifest>", text[:60], f"valid JSON in {where} ({exc.msg})") from None
+    key, ours, theirs = _first_difference(embedded_manifest(manifest.raw), inside)
+    if key is not None:
+        raise manifest.error(key, ours, f"{_short(theirs)}, the value embedded in {where} (the sidecar and the "
+                                        "model disagree: one of them was edited or replaced)")
+
+
+def _first_difference(a: Any, b: Any, path: str = "") -> tuple[str | None, Any, Any]:
+    """The dotted path of the first value that differs between two JSON trees, with both values."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        for k in sorted(set(a) | set(b)):
+            sub = f"{path}.{k}" if path else k
+            if k not in a or k not in b:
+                return sub, a.get(k, "<missing>"), b.get(k, "<missing>")
+            found = _first_difference(a[k], b[k], sub)
+            if found[0] is not None:
+                return found
+        return None, None, None
+    if a != b:
+        return path or "<top level>", a, b
+    return None, None, None
+
+
+def _short(value: Any) -> str:
+    text = json.dumps(value)
+    return text if len(text) <= 80 else text[:77] + "..."
 
 
 def check_session_io(manifest: Manifest, sess: onnxruntime.InferenceSession) -> None:

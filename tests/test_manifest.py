@@ -176,3 +176,60 @@ def test_plant_size_mismatch_is_refused(tmp_path: Path):
                           .replace("y0: [0.0]", "y0: [0.0, 0.0]"))
     with pytest.raises(ConfigError, match=r"plant.n_y.*got 1, expected 2"):
         check_against_plant(load_manifest(rm.proportional()), load_plant_spec(plant_yaml))
+
+
+# --- the manifest embedded in the ONNX file ---------------------------------------------------
+
+
+def test_the_model_file_carries_its_manifest(model: Path):
+    import onnxruntime as ort
+
+    props = ort.InferenceSession(str(model), providers=["CPUExecutionProvider"]).get_modelmeta().custom_metadata_map
+    assert props["neuroctl.format"] == "neuroctl.manifest/1"
+    inside = json.loads(props["neuroctl.manifest"])
+    sidecar = json.loads(manifest_path_for(model).read_text())
+    assert inside["bounds"] == sidecar["bounds"] and inside["features"] == sidecar["features"]
+    assert "sha256" not in inside and "created" not in inside  # what a file cannot hold about itself
+
+
+@pytest.mark.parametrize("onnx", ["siso_ddpg", "distillation_ddpg", "paper_machine_lstmsnn", "paper_machine_lstm",
+                                  "paper_machine_nn"])
+def test_every_shipped_model_agrees_with_its_sidecar(onnx: str):
+    path = Path(__file__).parents[1] / "exported_models" / f"{onnx}.onnx"
+    open_verified_session(load_manifest(path))
+
+
+def test_a_sidecar_that_disagrees_with_the_model_is_refused(model: Path):
+    # Bounds inside the plant's pass every other check: only the embedded copy can tell.
+    edit(model, lambda d: d["bounds"].update(u_max=[80.0]))
+    refused(model, "'bounds.u_max'", "got [80.0]", "[100.0], the value embedded in p1000.onnx's metadata_props")
+    edit(model, lambda d: (d["bounds"].update(u_max=[100.0]), d["training"].update(seed=7)))
+    refused(model, "'training.seed'", "got 7")
+
+
+def test_sidecar_only_keys_may_differ(model: Path):
+    edit(model, lambda d: (d.update(created="2030-01-01T00:00:00+00:00"), d["training"].update(duration_s=99.0)))
+    open_verified_session(load_manifest(model))
+
+
+def test_a_model_without_its_embedded_manifest_is_refused(model: Path):
+    import onnx
+    from neuroctl.runtime.manifest import sha256_file
+
+    m = onnx.load(str(model))
+    del m.metadata_props[:]
+    onnx.save(m, str(model))
+    edit(model, lambda d: d.update(sha256=sha256_file(model)))
+    refused(model, "'neuroctl.manifest'", "embed_manifest")
+
+
+def test_embedding_again_restores_agreement_and_is_idempotent(model: Path):
+    from neuroctl.trainer.embed_manifest import embed
+
+    edit(model, lambda d: d["bounds"].update(u_max=[80.0]))
+    old, new = embed(model)
+    assert old != new
+    assert embed(model) == (new, new)  # the same manifest gives the same bytes
+    m = load_manifest(model)
+    open_verified_session(m)
+    assert m.u_max.tolist() == [80.0]

@@ -2,7 +2,8 @@
 
 Shared by imitation learning and DDPG, so that every model the runtime meets is made the same
 way: engineering units in and out (normalisation inside the graph), a float32 window input
-``[batch, window, width]``, and a manifest that says everything the runtime must not guess.
+``[batch, window, width]``, and a manifest that says everything the runtime must not guess,
+written beside the file and embedded in its ``metadata_props``.
 The export is checked against torch on random windows before the files are written.
 """
 
@@ -21,8 +22,14 @@ import torch
 from neuroctl.runtime.features import FeatureSpec
 
 # The runtime is the reader of what we write: share its names and hashing, not a copy of them.
-from neuroctl.runtime.manifest import MANIFEST_FORMAT, manifest_path_for, sha256_file  # noqa: F401 (re-exported)
+from neuroctl.runtime.manifest import (  # noqa: F401 (re-exported)
+    MANIFEST_FORMAT,
+    embedded_metadata,
+    manifest_path_for,
+    sha256_file,
+)
 from neuroctl.runtime.plant_spec import PlantSpec
+from neuroctl.trainer.embed_manifest import with_metadata
 
 OPSET = 17
 INPUT_NAME, OUTPUT_NAME = "features", "action"
@@ -78,15 +85,12 @@ def export_policy(
             opset_version=OPSET, dynamic_axes={INPUT_NAME: {0: "batch"}, OUTPUT_NAME: {0: "batch"}},
             dynamo=False,
         )
-    out.write_bytes(buf.getvalue())
-
-    check_parity(policy, out, features, parity_samples, tolerance)
 
     manifest = {
         "format": MANIFEST_FORMAT,
         "name": out.stem,
         "model_file": out.name,
-        "sha256": sha256_file(out),
+        "sha256": "",  # of the file with the manifest embedded, below
         "plant": {
             "name": plant.name, "ts": plant.ts, "n_u": plant.n_u, "n_y": plant.n_y,
             "inputs": list(plant.inputs), "outputs": list(plant.outputs),
@@ -104,6 +108,10 @@ def export_policy(
         "created": dt.datetime.now(dt.timezone.utc).replace(microsecond=0).isoformat(),
         "neuroctl_version": _version(),
     }
+    # The file describes itself: the manifest (less its sidecar-only keys) in metadata_props.
+    out.write_bytes(with_metadata(buf.getvalue(), embedded_metadata(manifest)))
+    check_parity(policy, out, features, parity_samples, tolerance)
+    manifest["sha256"] = sha256_file(out)
     mpath = manifest_path_for(out)
     mpath.write_text(json.dumps(manifest, indent=2) + "\n")
     return mpath
