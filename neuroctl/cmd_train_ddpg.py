@@ -3,10 +3,8 @@
 from __future__ import annotations
 
 import argparse
-import os
 import shlex
 import sys
-import time
 from pathlib import Path
 
 HELP = "DDPG: learn a policy by interaction with the simulated plant (deep deterministic policy gradient)"
@@ -61,44 +59,14 @@ def command_line(args: argparse.Namespace, preset: str) -> str:
 
 
 def main(args: argparse.Namespace) -> int:
-    from dataclasses import replace
-
     import numpy as np
     import torch
 
     from neuroctl.runtime.plant_spec import load_plant_spec
-    from neuroctl.runtime.yamlconf import UserError
-    from neuroctl.trainer.ddpg import PRESETS, train
-    from neuroctl.trainer.export import ExportRecord, export_policy
+    from neuroctl.trainer.ddpg import export, train
 
     spec = load_plant_spec(args.plant)
-    preset = args.preset or (spec.name if spec.name in PRESETS else "paper")
-    if preset not in PRESETS:
-        raise UserError(f"unknown preset {preset!r}; known: {', '.join(PRESETS)}")
-    cfg = PRESETS[preset]
-    items = {}
-    for o in args.overrides:
-        if "=" not in o:
-            raise UserError(f"--set wants KEY=VALUE, got {o!r}")
-        k, v = o.split("=", 1)
-        items[k.strip()] = v.strip()
-    try:
-        cfg = cfg.override(items)
-    except (KeyError, ValueError) as exc:
-        raise UserError(str(exc)) from None
-    changes = {"seed": args.seed}
-    if args.episodes is not None:
-        changes["episodes"] = args.episodes
-    if args.steps is not None:
-        changes["max_steps"] = args.steps
-    if args.minutes is not None:
-        changes["minutes"] = args.minutes
-    cfg = replace(cfg, **changes)
-    try:
-        cfg.check()
-    except ValueError as exc:
-        raise UserError(str(exc)) from None
-
+    preset, cfg = config_from_args(args, spec.name)
     device = args.device
     if device == "auto":
         device = "cuda" if torch.cuda.is_available() else "cpu"
@@ -106,43 +74,45 @@ def main(args: argparse.Namespace) -> int:
     out.parent.mkdir(parents=True, exist_ok=True)
     log_path = out.with_name(out.stem + ".train.jsonl")
     plot_path = out.with_name(out.stem + ".learning_curve.png")
-    load_before = os.getloadavg()
-    t0 = time.time()
     result = train(cfg, spec, device=device, log_path=log_path, progress=not args.no_progress, plot_path=plot_path)
-    load_after = os.getloadavg()
+    mpath = export(result, spec, out, command=command_line(args, preset), preset=preset)
 
     b = result.best
-    metrics = {
-        "selection": "best greedy evaluation of the target actor (worst OE over the set points, then mean MSE)",
-        "eval_setpoints": [list(s) for s in cfg.eval_setpoints], "eval_steps": cfg.eval_steps,
-        "best": {k: b[k] for k in ("step", "episode", "worst_oe", "oe", "mse", "passed") if k in b},
-        "final": {k: result.final[k] for k in ("step", "episode", "worst_oe", "oe", "passed")},
-        "first_pass": result.first_pass, "evaluations": len(result.evals),
-        "evaluations_passed": sum(e["passed"] for e in result.evals),
-        "episodes": result.episodes, "env_steps": result.steps, "train_time_s": round(result.duration_s, 1),
-        "host": {"cpus": os.cpu_count(), "torch_threads": torch.get_num_threads(),
-                 "loadavg_start": [round(x, 2) for x in load_before], "loadavg_end": [round(x, 2) for x in load_after]},
-    }
-    record = ExportRecord(
-        algorithm="ddpg", command=command_line(args, preset), seed=args.seed, duration_s=round(time.time() - t0, 1),
-        device=device, arch=f"actor MLP {cfg.hidden[0]}-{cfg.hidden[1]} ReLU, linear output"
-        + (", batch norm" if cfg.batch_norm else "") + ("" if cfg.actor_bias else ", no biases (pi(0) = 0)"),
-        hyperparameters={"preset": preset, **cfg.to_dict()}, metrics=metrics,
-    )
-    u_min, u_max, du_max = result.limits
-    norm = ("inside the graph: the window is flattened and mapped by a fixed affine layer: "
-            f"signals {list(cfg.actor_signals or cfg.signals)} read; y, y_sp to [-1, 1] over the output range, "
-            f"u_prev over the input range, e over the half output range times {cfg.error_scale:g}"
-            + (", y-space signals premultiplied by the inverse DC gain K^-1 (static decoupler)" if cfg.decouple else "")
-            + "; output = mid + half * net, with mid/half of "
-            + ("the input range (absolute u)" if cfg.action_kind == "absolute" else f"+-{du_max.tolist()} (Δu)"))
-    mpath = export_policy(result.actor, out, plant=spec, features=result.features, action_kind=cfg.action_kind,
-                          record=record, normalisation=norm, u_min=u_min, u_max=u_max, du_max=du_max,
-                          parity_samples=result.parity_windows)
-    oe = np.array(b["oe"])
     print(f"ddpg {spec.name}: {result.episodes} episodes, {result.steps} steps in {result.duration_s:.0f} s; "
           f"best actor at step {b['step']}: worst OE {b['worst_oe']:.4g} "
           f"({'pass' if b['worst_oe'] <= cfg.oe_target else 'fail'} at {cfg.oe_target})", file=sys.stderr)
-    print(f"per set point OE: {np.round(oe, 4).tolist()}", file=sys.stderr)
+    print(f"per set point OE: {np.round(np.array(b['oe']), 4).tolist()}", file=sys.stderr)
     print(f"wrote {out}, {mpath}, {log_path}, {plot_path}")
     return 0
+
+
+def config_from_args(args: argparse.Namespace, plant_name: str):
+    """The preset (named, or the plant's own, else paper) with --set and the budget flags applied."""
+    from dataclasses import replace
+
+    from neuroctl.runtime.yamlconf import UserError
+    from neuroctl.trainer.ddpg import PRESETS
+
+    preset = args.preset or (plant_name if plant_name in PRESETS else "paper")
+    if preset not in PRESETS:
+        raise UserError(f"unknown preset {preset!r}; known: {', '.join(PRESETS)}")
+    items = {}
+    for o in args.overrides:
+        if "=" not in o:
+            raise UserError(f"--set wants KEY=VALUE, got {o!r}")
+        k, v = o.split("=", 1)
+        items[k.strip()] = v.strip()
+    try:
+        cfg = PRESETS[preset].override(items)
+    except (KeyError, ValueError) as exc:
+        raise UserError(str(exc)) from None
+    changes = {"seed": args.seed}
+    for flag, key in (("episodes", "episodes"), ("steps", "max_steps"), ("minutes", "minutes")):
+        if getattr(args, flag) is not None:
+            changes[key] = getattr(args, flag)
+    cfg = replace(cfg, **changes)
+    try:
+        cfg.check()
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+    return preset, cfg

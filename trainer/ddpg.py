@@ -3,11 +3,18 @@
     hyperparameters (one dataclass, the paper's values as defaults) and per-plant presets
     actor and critic (400/300, optional batch norm), the actor's fixed input/output scaling
     inverted gradients, OU noise, replay memory
-    train(): random-policy prefill; per episode: reset OU noise, random set point and initial
-             output; per step: a = pi(s) + N, store <s, a, r, s'>, critic step towards
-             r + gamma Q'(s', pi'(s')), actor step along dQ/da (inverted at the bounds), soft
-             target updates; every ``eval_every`` steps the target actor is run greedily from
-             rest on fixed set points and the best one is kept
+    train(), Algorithm 1 as one short loop over named pieces:
+        setup           networks, target copies, optimisers, replay memory, OU noise
+        prefill         random-policy tuples before learning
+        explore         a = pi(s) + N, store <s, a, r, s'>
+        learn           critic step towards r + gamma Q'(s', pi'(s')), actor step along dQ/da
+                        (inverted at the bounds), soft target updates
+        end_episodes    per finished episode: log, reset OU noise, random set point and initial output
+        evaluate_and_select   every ``eval_every`` steps the target actor runs greedily from rest
+                        on fixed set points; the best one is kept
+        stop_rule       passes in a row, steps, minutes (episodes: the loop's condition)
+        finish          final evaluation, the best actor, parity windows for the export
+    export(): the best actor -> ONNX + manifest (trainer.export), with the training record
     learning-curve plot
 
 The actor reads the window ``runtime.features`` defines and returns u (or Δu) in engineering
@@ -20,6 +27,7 @@ from __future__ import annotations
 import copy
 import json
 import math
+import os
 import time
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
@@ -28,10 +36,11 @@ from typing import Any
 import numpy as np
 import torch
 import torch.nn as nn
-from neuroctl.runtime.features import FeatureSpec
+from neuroctl.runtime.features import FeatureSpec, windows_from_log
 from neuroctl.runtime.plant_spec import PlantSpec, load_plant_spec
 from neuroctl.sim_bridge.plant import Plant
 from neuroctl.trainer.env import TaskConfig, TrackingVecEnv, closed_loop_batch, limits_for
+from neuroctl.trainer.export import ExportRecord, export_policy
 
 # ----------------------------------------------------------------------------------------------
 # Hyperparameters
@@ -192,10 +201,6 @@ PRESETS: dict[str, DDPGConfig] = {
         eval_setpoints=DISTILLATION_SETPOINTS, minutes=15.0, stop_after_passes=10, output_variance_max=0.01,
     ),
 }
-
-
-def preset_for(plant_name: str) -> DDPGConfig:
-    return PRESETS.get(plant_name, PAPER)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -401,25 +406,8 @@ class ReplayMemory:
 
 
 # ----------------------------------------------------------------------------------------------
-# Training
+# Building, running and judging an actor
 # ----------------------------------------------------------------------------------------------
-
-
-@dataclass
-class TrainResult:
-    actor: Actor                      # the best evaluated actor (cpu, eval mode)
-    features: FeatureSpec
-    config: DDPGConfig
-    limits: tuple[np.ndarray, np.ndarray, np.ndarray]
-    best: dict[str, Any]              # its evaluation: step, episode, worst_oe, oe per set point
-    final: dict[str, Any]             # the last evaluation
-    episodes: int
-    steps: int
-    duration_s: float
-    first_pass: dict[str, Any] | None  # first evaluation that met oe_target (step, time)
-    evals: list[dict[str, Any]] = field(default_factory=list)
-    episode_returns: list[float] = field(default_factory=list)
-    parity_windows: np.ndarray | None = None
 
 
 def build_networks(cfg: DDPGConfig, spec: PlantSpec, features: FeatureSpec,
@@ -442,6 +430,7 @@ def actor_policy(actor: nn.Module, device: torch.device | str = "cpu"):
 
 def evaluate(actor: nn.Module, cfg: DDPGConfig, spec: PlantSpec, features: FeatureSpec, limits,
              device: torch.device | str = "cpu") -> dict[str, Any]:
+    """Greedy closed loop from rest on ``eval_setpoints`` for ``eval_steps`` (as ``neuroctl eval``)."""
     was_training = actor.training
     actor.eval()
     sps = np.array(cfg.eval_setpoints, float)
@@ -452,8 +441,7 @@ def evaluate(actor: nn.Module, cfg: DDPGConfig, spec: PlantSpec, features: Featu
     worst = float(np.max(oe)) if np.all(np.isfinite(oe)) else math.inf
     return {"worst_oe": worst, "oe": oe.tolist(), "mse": run["mse"].tolist(),
             "mean_mse": float(np.mean(run["mse"])), "passed": bool(worst <= cfg.oe_target),
-            "u_min": run["u"].min(axis=(0, 1)).tolist(), "u_max": run["u"].max(axis=(0, 1)).tolist(),
-            "windows": None}
+            "u_min": run["u"].min(axis=(0, 1)).tolist(), "u_max": run["u"].max(axis=(0, 1)).tolist()}
 
 
 def _score(ev: dict[str, Any]) -> float:
@@ -461,20 +449,109 @@ def _score(ev: dict[str, Any]) -> float:
     return max(ev["worst_oe"], 1e-3) + 1e-3 * ev["mean_mse"]
 
 
+
+# ----------------------------------------------------------------------------------------------
+# Training: Algorithm 1
+# ----------------------------------------------------------------------------------------------
+
+
+@dataclass
+class TrainResult:
+    actor: Actor                      # the best evaluated actor (cpu, eval mode)
+    features: FeatureSpec
+    config: DDPGConfig
+    limits: tuple[np.ndarray, np.ndarray, np.ndarray]
+    best: dict[str, Any]              # its evaluation: step, episode, worst_oe, oe per set point
+    final: dict[str, Any]             # the last evaluation
+    episodes: int
+    steps: int
+    duration_s: float                 # the learning loop (after prefill) and the final evaluation
+    first_pass: dict[str, Any] | None  # first evaluation that met oe_target (step, time)
+    evals: list[dict[str, Any]] = field(default_factory=list)
+    episode_returns: list[float] = field(default_factory=list)
+    parity_windows: np.ndarray | None = None
+    stop: str = "episodes"            # the stop rule that ended the loop
+    device: str = "cpu"
+    wall_s: float = 0.0               # the whole call: setup, prefill, learning, selection
+    host: dict[str, Any] = field(default_factory=dict)  # cpus, torch threads, load average before/after
+
+
 def train(cfg: DDPGConfig, plant: PlantSpec | str, *, device: str = "cpu", log_path: str | Path | None = None,
           progress: bool = True, plot_path: str | Path | None = None) -> TrainResult:
+    """Algorithm 1: prefill the replay memory, then per step act with noise, store, learn; every
+    ``eval_every`` steps evaluate greedily and keep the best actor; stop at the first stop rule."""
     cfg.check()
+    wall0, load0 = time.perf_counter(), os.getloadavg()
+    spec = load_plant_spec(plant) if isinstance(plant, str) else plant
+    agent = setup(cfg, spec, device)
+    log = TrainLog(log_path, cfg.episodes if progress else None, f"ddpg {spec.name}")
+    log.write({"type": "config", "plant": spec.name, "config": cfg.to_dict(), "features": agent.features.to_dict()})
+    prefill(agent)
+
+    tally, sel = Tally(cfg.n_envs), Selection()
+    obs = agent.env.reset()
+    agent.ou.reset()
+    next_eval, stop = cfg.eval_every, "episodes"
+    while tally.episodes < cfg.episodes:
+        next_obs, r, term, trunc = explore(agent, obs, tally.steps)
+        tally.step(r)
+        learn(agent, agent.memory.sample(cfg.batch_size, agent.device))
+        obs = end_episodes(agent, tally, log, next_obs, term, trunc)
+        if tally.steps >= next_eval:
+            next_eval += cfg.eval_every
+            evaluate_and_select(agent, sel, tally, log)
+        reason = stop_rule(cfg, tally.steps, sel.passes_in_row, tally.elapsed())
+        if reason:
+            stop = reason
+            break
+
+    result = finish(agent, sel, tally, log, stop)
+    result.wall_s = time.perf_counter() - wall0
+    result.host = {"cpus": os.cpu_count(), "torch_threads": torch.get_num_threads(),
+                   "loadavg_start": [round(x, 2) for x in load0],
+                   "loadavg_end": [round(x, 2) for x in os.getloadavg()]}
+    if plot_path:
+        plot_learning_curve(result, plot_path, title=f"DDPG on {spec.name}")
+    return result
+
+
+@dataclass
+class Agent:
+    """What Algorithm 1 initialises: the environment, actor and critic with their target copies,
+    the optimisers, the replay memory and the exploration noise."""
+
+    cfg: DDPGConfig
+    spec: PlantSpec
+    features: FeatureSpec
+    env: TrackingVecEnv
+    limits: tuple[np.ndarray, np.ndarray, np.ndarray]
+    device: torch.device
+    actor: Actor
+    critic: Critic
+    actor_t: Actor
+    critic_t: Critic
+    opt_a: torch.optim.Optimizer
+    opt_c: torch.optim.Optimizer
+    memory: ReplayMemory
+    ou: OUNoise
+    rng: np.random.Generator
+    target_pairs: list[tuple[list[torch.Tensor], ...]] = field(default_factory=list)
+
+    def windows(self, flat: torch.Tensor) -> torch.Tensor:
+        return flat.reshape(-1, self.features.window, self.features.width)
+
+    def judged(self) -> nn.Module:
+        """The policy that evaluation judges and selection keeps (``eval_policy``)."""
+        return self.actor_t if self.cfg.eval_policy == "target" else self.actor
+
+
+def setup(cfg: DDPGConfig, spec: PlantSpec, device: str) -> Agent:
     torch.set_num_threads(1)  # small batches: more threads were 10-150x slower on 2 cores
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
     dev = torch.device(device)
-    spec = load_plant_spec(plant) if isinstance(plant, str) else plant
-    features = cfg.features(spec)
-    task = cfg.task()
+    features, task = cfg.features(spec), cfg.task()
     env = TrackingVecEnv(spec, features, task, n_envs=cfg.n_envs, seed=cfg.seed)
-    limits = limits_for(spec, task)
-    n_u = spec.n_u
-
     actor, critic = build_networks(cfg, spec, features, env.act_low, env.act_high)
     actor, critic = actor.to(dev), critic.to(dev)
     actor_t, critic_t = copy.deepcopy(actor), copy.deepcopy(critic)
@@ -487,176 +564,256 @@ def train(cfg: DDPGConfig, plant: PlantSpec | str, *, device: str = "cpu", log_p
     opt_c = torch.optim.Adam(critic.parameters(), lr=cfg.critic_lr, weight_decay=cfg.weight_decay, foreach=True)
     pairs = [(list(net.parameters()), list(tgt.parameters()), list(net.buffers()), list(tgt.buffers()))
              for net, tgt in ((actor, actor_t), (critic, critic_t))]
-    memory = ReplayMemory(cfg.replay_size, env.obs_dim, n_u, seed=cfg.seed)
-    ou = OUNoise((cfg.n_envs, n_u), cfg.ou_theta, cfg.ou_sigma, rng)
-    act_half = (env.act_high - env.act_low) / 2
+    return Agent(cfg, spec, features, env, limits_for(spec, task), dev, actor, critic, actor_t, critic_t,
+                 opt_a, opt_c, ReplayMemory(cfg.replay_size, env.obs_dim, spec.n_u, seed=cfg.seed),
+                 OUNoise((cfg.n_envs, spec.n_u), cfg.ou_theta, cfg.ou_sigma, rng), rng, pairs)
 
-    log = open(log_path, "w") if log_path else None  # noqa: SIM115 - closed at the end
 
-    def write(rec: dict[str, Any]) -> None:
-        if log:
-            log.write(json.dumps(rec) + "\n")
-            log.flush()
+def step_and_store(agent: Agent, obs: np.ndarray, a: np.ndarray, lo: np.ndarray,
+                   hi: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Apply ``a``, store <s, a, r, s'> with the action intervals of s and s'."""
+    next_obs, r, term, trunc = agent.env.step(a)
+    nlo, nhi = agent.env.action_interval()
+    agent.memory.add(obs=obs, act=a, rew=r, next_obs=next_obs, done=term.astype(np.float32), lo=lo, hi=hi,
+                     next_lo=nlo, next_hi=nhi)
+    return next_obs, r, term, trunc
 
-    write({"type": "config", "plant": spec.name, "config": cfg.to_dict(), "features": features.to_dict()})
 
-    # Replay memory pre-filled by a random policy (uniform over the effective action interval).
-    obs = env.reset()
-    for _ in range(cfg.prefill_steps // cfg.n_envs):
-        lo, hi = env.action_interval()
-        a = rng.uniform(lo, hi)
-        next_obs, r, term, trunc = env.step(a)
-        nlo, nhi = env.action_interval()
-        memory.add(obs=obs, act=a, rew=r, next_obs=next_obs, done=term.astype(np.float32), lo=lo, hi=hi,
-                   next_lo=nlo, next_hi=nhi)
-        obs = env.reset_done(term | trunc)
+def prefill(agent: Agent) -> None:
+    """Replay memory pre-filled by a random policy (uniform over the effective action interval)."""
+    obs = agent.env.reset()
+    for _ in range(agent.cfg.prefill_steps // agent.cfg.n_envs):
+        lo, hi = agent.env.action_interval()
+        _, _, term, trunc = step_and_store(agent, obs, agent.rng.uniform(lo, hi), lo, hi)
+        obs = agent.env.reset_done(term | trunc)
 
-    t0 = time.perf_counter()
-    budget_s = cfg.minutes * 60 if cfg.minutes else math.inf
-    max_steps = cfg.max_steps or math.inf
-    bar = None
-    if progress:
-        from tqdm import tqdm
 
-        bar = tqdm(total=cfg.episodes, unit="ep", desc=f"ddpg {spec.name}", dynamic_ncols=True)
+def explore(agent: Agent, obs: np.ndarray, steps: int) -> tuple[np.ndarray, ...]:
+    """a = pi(s) + N_t (OU sigma decayed linearly), kept inside the effective action interval."""
+    cfg, env = agent.cfg, agent.env
+    frac = min(1.0, steps / max(1, cfg.ou_decay_steps))
+    agent.ou.sigma = cfg.ou_sigma + (cfg.ou_sigma_final - cfg.ou_sigma) * frac
+    lo, hi = env.action_interval()
+    agent.actor.eval()
+    with torch.no_grad():
+        a = agent.actor(agent.windows(torch.from_numpy(obs)).to(agent.device)).cpu().numpy()
+    agent.actor.train()
+    a = np.clip(a + agent.ou.sample() * (env.act_high - env.act_low) / 2, lo, hi)
+    return step_and_store(agent, obs, a, lo, hi)
 
-    obs = env.reset()
-    ou.reset()
-    ep_return = np.zeros(cfg.n_envs)
-    ep_len = np.zeros(cfg.n_envs, dtype=int)
-    episodes = steps = 0
-    returns: list[float] = []
-    evals: list[dict[str, Any]] = []
+
+def learn(agent: Agent, b: dict[str, torch.Tensor]) -> None:
+    """One critic step towards r + gamma Q'(s', pi'(s')), one actor step along dQ/da (inverted at
+    the bounds), then the soft target updates."""
+    cfg = agent.cfg
+    with torch.no_grad():
+        na = torch.clamp(agent.actor_t(agent.windows(b["next_obs"])), b["next_lo"], b["next_hi"])  # what the plant gets
+        target = b["rew"] + cfg.gamma * (1.0 - b["done"]) * agent.critic_t(b["next_obs"], na)
+    loss_c = torch.mean((agent.critic(b["obs"], b["act"]) - target) ** 2)
+    agent.opt_c.zero_grad(set_to_none=True)
+    loss_c.backward()
+    agent.opt_c.step()
+
+    a_pi = agent.actor(agent.windows(b["obs"]))
+    a_in = a_pi.detach().requires_grad_(True)
+    dq_da = torch.autograd.grad(agent.critic(b["obs"], a_in).sum(), a_in)[0]
+    g = invert_gradients(dq_da, a_in.detach(), b["lo"], b["hi"], cfg.invert)
+    agent.opt_a.zero_grad(set_to_none=True)
+    a_pi.backward(-g / cfg.batch_size)  # ascent on mean Q
+    agent.opt_a.step()
+
+    with torch.no_grad():  # W' <- tau W + (1 - tau) W'
+        for params, tparams, bufs, tbufs in agent.target_pairs:
+            torch._foreach_lerp_(tparams, params, cfg.tau)
+            if cfg.batch_norm:  # batch-norm statistics are copied, not averaged
+                for bt, bb in zip(tbufs, bufs):
+                    bt.copy_(bb)
+
+
+class Tally:
+    """Steps, episodes and per-episode returns; the learning clock starts after prefill."""
+
+    def __init__(self, n_envs: int) -> None:
+        self.n_envs = n_envs
+        self.steps = self.episodes = 0
+        self.returns: list[float] = []
+        self.ep_return = np.zeros(n_envs)
+        self.ep_len = np.zeros(n_envs, dtype=int)
+        self.t0 = time.perf_counter()
+
+    def step(self, r: np.ndarray) -> None:
+        self.ep_return += r
+        self.ep_len += 1
+        self.steps += self.n_envs
+
+    def elapsed(self) -> float:
+        return time.perf_counter() - self.t0
+
+
+class TrainLog:
+    """The JSON-lines training log and the progress bar, each optional."""
+
+    def __init__(self, path: str | Path | None, bar_total: int | None, desc: str) -> None:
+        self.file = open(path, "w") if path else None  # noqa: SIM115 - closed by close()
+        self.bar = None
+        if bar_total is not None:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=bar_total, unit="ep", desc=desc, dynamic_ncols=True)
+
+    def write(self, rec: dict[str, Any]) -> None:
+        if self.file:
+            self.file.write(json.dumps(rec) + "\n")
+            self.file.flush()
+
+    def close_bar(self) -> None:
+        if self.bar:
+            self.bar.close()
+            self.bar = None
+
+    def close(self) -> None:
+        self.close_bar()
+        if self.file:
+            self.file.close()
+
+
+def end_episodes(agent: Agent, tally: Tally, log: TrainLog, next_obs: np.ndarray, term: np.ndarray,
+                 trunc: np.ndarray) -> np.ndarray:
+    """Episodes that ended: log them, reset their OU noise, new random set point and initial output."""
+    done = term | trunc
+    if not done.any():
+        return next_obs
+    for i in np.flatnonzero(done):
+        tally.episodes += 1
+        tally.returns.append(float(tally.ep_return[i]))
+        log.write({"type": "episode", "episode": tally.episodes, "step": tally.steps,
+                   "return": float(tally.ep_return[i]), "length": int(tally.ep_len[i]), "reached": bool(term[i]),
+                   "setpoint": agent.env.y_sp[i].tolist(), "sigma": agent.ou.sigma,
+                   "time_s": round(tally.elapsed(), 2)})
+        if log.bar:
+            log.bar.update(1)
+    tally.ep_return[done] = 0.0
+    tally.ep_len[done] = 0
+    agent.ou.reset(done)
+    return agent.env.reset_done(done)
+
+
+@dataclass
+class Selection:
+    """The greedy evaluations so far and the best judged actor (``_score``: worst OE, then MSE)."""
+
+    evals: list[dict[str, Any]] = field(default_factory=list)
     best: dict[str, Any] | None = None
     best_state: dict[str, torch.Tensor] | None = None
-    first_pass = None
-    passes_in_row = 0
-    parity = []
-    next_eval = cfg.eval_every
-    stop_reason = "episodes"
+    first_pass: dict[str, Any] | None = None
+    passes_in_row: int = 0
 
-    while episodes < cfg.episodes:
-        # --- act: a = pi(s) + N_t, kept inside the effective action interval ---
-        frac = min(1.0, steps / max(1, cfg.ou_decay_steps))
-        ou.sigma = cfg.ou_sigma + (cfg.ou_sigma_final - cfg.ou_sigma) * frac
-        lo, hi = env.action_interval()
-        actor.eval()
-        with torch.no_grad():
-            a = actor(torch.from_numpy(obs.reshape(cfg.n_envs, features.window, features.width)).to(dev)).cpu().numpy()
-        actor.train()
-        a = np.clip(a + ou.sample() * act_half, lo, hi)
-        next_obs, r, term, trunc = env.step(a)
-        nlo, nhi = env.action_interval()
-        memory.add(obs=obs, act=a, rew=r, next_obs=next_obs, done=term.astype(np.float32), lo=lo, hi=hi,
-                   next_lo=nlo, next_hi=nhi)
-        ep_return += r
-        ep_len += 1
-        steps += cfg.n_envs
+    def offer(self, ev: dict[str, Any], policy: nn.Module) -> None:
+        if self.best is None or _score(ev) < _score(self.best):
+            self.best, self.best_state = ev, copy.deepcopy(policy.state_dict())
 
-        # --- learn: one critic and one actor step per environment step ---
-        b = memory.sample(cfg.batch_size, dev)
-        with torch.no_grad():
-            nw = b["next_obs"].view(-1, features.window, features.width)
-            na = torch.clamp(actor_t(nw), b["next_lo"], b["next_hi"])  # the action the plant would get
-            target = b["rew"] + cfg.gamma * (1.0 - b["done"]) * critic_t(b["next_obs"], na)
-        q = critic(b["obs"], b["act"])
-        loss_c = torch.mean((q - target) ** 2)
-        opt_c.zero_grad(set_to_none=True)
-        loss_c.backward()
-        opt_c.step()
 
-        a_pi = actor(b["obs"].view(-1, features.window, features.width))
-        a_in = a_pi.detach().requires_grad_(True)
-        dq_da = torch.autograd.grad(critic(b["obs"], a_in).sum(), a_in)[0]
-        g = invert_gradients(dq_da, a_in.detach(), b["lo"], b["hi"], cfg.invert)
-        opt_a.zero_grad(set_to_none=True)
-        a_pi.backward(-g / cfg.batch_size)  # ascent on mean Q
-        opt_a.step()
+def evaluate_and_select(agent: Agent, sel: Selection, tally: Tally, log: TrainLog) -> None:
+    """Run the judged actor greedily from rest on the fixed set points; keep it if it is the best."""
+    pol = agent.judged()
+    ev = evaluate(pol, agent.cfg, agent.spec, agent.features, agent.limits, agent.device)
+    ev.update(step=tally.steps, episode=tally.episodes, time_s=round(tally.elapsed(), 2))
+    sel.evals.append(ev)
+    log.write({"type": "eval", **ev})
+    sel.offer(ev, pol)
+    if ev["passed"]:
+        sel.passes_in_row += 1
+        if sel.first_pass is None:
+            sel.first_pass = {"step": tally.steps, "episode": tally.episodes, "time_s": ev["time_s"]}
+    else:
+        sel.passes_in_row = 0
+    if log.bar:
+        log.bar.set_postfix(worst_oe=f"{ev['worst_oe']:.3g}", best=f"{sel.best['worst_oe']:.3g}", step=tally.steps)
 
-        with torch.no_grad():  # W' <- tau W + (1 - tau) W'
-            for params, tparams, bufs, tbufs in pairs:
-                torch._foreach_lerp_(tparams, params, cfg.tau)
-                if cfg.batch_norm:  # batch-norm statistics are copied, not averaged
-                    for bt, bb in zip(tbufs, bufs):
-                        bt.copy_(bb)
 
-        # --- episode ends: log, reset OU noise, new random set point and initial output ---
-        done = term | trunc
-        if done.any():
-            for i in np.flatnonzero(done):
-                episodes += 1
-                returns.append(float(ep_return[i]))
-                write({"type": "episode", "episode": episodes, "step": steps, "return": float(ep_return[i]),
-                       "length": int(ep_len[i]), "reached": bool(term[i]), "setpoint": env.y_sp[i].tolist(),
-                       "sigma": ou.sigma, "time_s": round(time.perf_counter() - t0, 2)})
-                if bar:
-                    bar.update(1)
-            ep_return[done] = 0.0
-            ep_len[done] = 0
-            ou.reset(done)
-            obs = env.reset_done(done)
-        else:
-            obs = next_obs
+def stop_rule(cfg: DDPGConfig, steps: int, passes_in_row: int, elapsed_s: float) -> str | None:
+    """The rule that ends training now, if any (the episode budget is the loop's own condition)."""
+    if cfg.stop_after_passes and passes_in_row >= cfg.stop_after_passes:
+        return "passes"
+    if cfg.max_steps and steps >= cfg.max_steps:
+        return "steps"
+    if cfg.minutes and elapsed_s > cfg.minutes * 60:
+        return "minutes"
+    return None
 
-        # --- greedy evaluation of the target actor; keep the best ---
-        if steps >= next_eval:
-            next_eval += cfg.eval_every
-            pol = actor_t if cfg.eval_policy == "target" else actor
-            ev = evaluate(pol, cfg, spec, features, limits, dev)
-            ev.update(step=steps, episode=episodes, time_s=round(time.perf_counter() - t0, 2))
-            ev.pop("windows")
-            evals.append(ev)
-            write({"type": "eval", **ev})
-            if best is None or _score(ev) < _score(best):
-                best, best_state = ev, copy.deepcopy(pol.state_dict())
-            if ev["passed"]:
-                passes_in_row += 1
-                if first_pass is None:
-                    first_pass = {"step": steps, "episode": episodes, "time_s": ev["time_s"]}
-            else:
-                passes_in_row = 0
-            if bar:
-                bar.set_postfix(worst_oe=f"{ev['worst_oe']:.3g}", best=f"{best['worst_oe']:.3g}", step=steps)
-            if cfg.stop_after_passes and passes_in_row >= cfg.stop_after_passes:
-                stop_reason = "passes"
-                break
-        if steps >= max_steps:
-            stop_reason = "steps"
-            break
-        if time.perf_counter() - t0 > budget_s:
-            stop_reason = "minutes"
-            break
 
-    duration = time.perf_counter() - t0
-    if bar:
-        bar.close()
-    final = evaluate(actor_t if cfg.eval_policy == "target" else actor, cfg, spec, features, limits, dev)
-    final.update(step=steps, episode=episodes)
-    final.pop("windows")
-    if best is None or _score(final) < _score(best):
-        best = final
-        best_state = copy.deepcopy((actor_t if cfg.eval_policy == "target" else actor).state_dict())
-    out_actor = copy.deepcopy(actor).cpu()
-    out_actor.load_state_dict({k: v.cpu() for k, v in best_state.items()})
-    out_actor.eval()
-    # Representative windows for the export's parity check: the best actor's own eval runs.
-    run = closed_loop_batch(actor_policy(out_actor), spec, features, cfg.action_kind,
-                            np.array(cfg.eval_setpoints, float), steps=min(cfg.eval_steps, 300), limits=limits)
-    from neuroctl.runtime.features import windows_from_log
+def finish(agent: Agent, sel: Selection, tally: Tally, log: TrainLog, stop: str) -> TrainResult:
+    """A last evaluation (offered to selection like the others), the best actor on the cpu and
+    representative windows of its own runs for the export's parity check."""
+    cfg = agent.cfg
+    duration = tally.elapsed()
+    log.close_bar()
+    final = evaluate(agent.judged(), cfg, agent.spec, agent.features, agent.limits, agent.device)
+    final.update(step=tally.steps, episode=tally.episodes)
+    sel.offer(final, agent.judged())
+    actor = copy.deepcopy(agent.actor).cpu()
+    actor.load_state_dict({k: v.cpu() for k, v in sel.best_state.items()})
+    actor.eval()
+    log.write({"type": "end", "stop": stop, "episodes": tally.episodes, "steps": tally.steps,
+               "duration_s": duration, "best": sel.best, "final": final, "first_pass": sel.first_pass})
+    log.close()
+    return TrainResult(actor, agent.features, cfg, agent.limits, sel.best, final, tally.episodes, tally.steps,
+                       duration, sel.first_pass, sel.evals, tally.returns,
+                       parity_windows(actor, cfg, agent.spec, agent.features, agent.limits), stop, str(agent.device))
 
+
+def parity_windows(actor: Actor, cfg: DDPGConfig, spec: PlantSpec, features: FeatureSpec,
+                   limits: tuple[np.ndarray, np.ndarray, np.ndarray]) -> np.ndarray:
+    """The windows the actor meets in its own evaluation runs (the export checks ONNX on them)."""
+    sps = np.array(cfg.eval_setpoints, float)
+    run = closed_loop_batch(actor_policy(actor), spec, features, cfg.action_kind, sps,
+                            steps=min(cfg.eval_steps, 300), limits=limits)
     u_rest = Plant(spec).steady_input(spec.y0)[0]
+    out = []
     for j in range(run["y"].shape[1]):
-        sp = np.broadcast_to(np.array(cfg.eval_setpoints[j], float), run["y"][:, j].shape)
-        parity.append(windows_from_log(features, run["u"][:, j], run["y"][:, j], sp, u_rest))
-    write({"type": "end", "stop": stop_reason, "episodes": episodes, "steps": steps, "duration_s": duration,
-           "best": best, "final": final, "first_pass": first_pass})
-    if log:
-        log.close()
-    result = TrainResult(out_actor, features, cfg, limits, best, final, episodes, steps, duration, first_pass,
-                         evals, returns, np.concatenate(parity).astype(np.float32))
-    if plot_path:
-        plot_learning_curve(result, plot_path, title=f"DDPG on {spec.name}")
-    return result
+        sp = np.broadcast_to(sps[j], run["y"][:, j].shape)
+        out.append(windows_from_log(features, run["u"][:, j], run["y"][:, j], sp, u_rest))
+    return np.concatenate(out).astype(np.float32)
+
+
+# ----------------------------------------------------------------------------------------------
+# Export: ONNX + manifest through trainer.export, with the training record
+# ----------------------------------------------------------------------------------------------
+
+
+def export(result: TrainResult, spec: PlantSpec, out: str | Path, *, command: str, preset: str) -> Path:
+    """Write the best actor as ``out`` (.onnx) and its manifest; return the manifest path."""
+    cfg, b = result.config, result.best
+    metrics = {
+        "selection": "best greedy evaluation of the target actor (worst OE over the set points, then mean MSE)",
+        "eval_setpoints": [list(s) for s in cfg.eval_setpoints], "eval_steps": cfg.eval_steps,
+        "best": {k: b[k] for k in ("step", "episode", "worst_oe", "oe", "mse", "passed") if k in b},
+        "final": {k: result.final[k] for k in ("step", "episode", "worst_oe", "oe", "passed")},
+        "first_pass": result.first_pass, "evaluations": len(result.evals),
+        "evaluations_passed": sum(e["passed"] for e in result.evals),
+        "episodes": result.episodes, "env_steps": result.steps, "train_time_s": round(result.duration_s, 1),
+        "host": result.host,
+    }
+    record = ExportRecord(
+        algorithm="ddpg", command=command, seed=cfg.seed, duration_s=round(result.wall_s, 1),
+        device=result.device, arch=f"actor MLP {cfg.hidden[0]}-{cfg.hidden[1]} ReLU, linear output"
+        + (", batch norm" if cfg.batch_norm else "") + ("" if cfg.actor_bias else ", no biases (pi(0) = 0)"),
+        hyperparameters={"preset": preset, **cfg.to_dict()}, metrics=metrics,
+    )
+    u_min, u_max, du_max = result.limits
+    return export_policy(result.actor, out, plant=spec, features=result.features, action_kind=cfg.action_kind,
+                         record=record, normalisation=describe_normalisation(cfg, du_max), u_min=u_min,
+                         u_max=u_max, du_max=du_max, parity_samples=result.parity_windows)
+
+
+def describe_normalisation(cfg: DDPGConfig, du_max: np.ndarray) -> str:
+    """The manifest's words for the fixed scaling inside the actor (``input_map`` and ``Actor``)."""
+    return ("inside the graph: the window is flattened and mapped by a fixed affine layer: "
+            f"signals {list(cfg.actor_signals or cfg.signals)} read; y, y_sp to [-1, 1] over the output range, "
+            f"u_prev over the input range, e over the half output range times {cfg.error_scale:g}"
+            + (", y-space signals premultiplied by the inverse DC gain K^-1 (static decoupler)" if cfg.decouple else "")
+            + "; output = mid + half * net, with mid/half of "
+            + ("the input range (absolute u)" if cfg.action_kind == "absolute" else f"+-{du_max.tolist()} (Δu)"))
 
 
 # ----------------------------------------------------------------------------------------------
