@@ -14,7 +14,7 @@ DEMO_VENV := .venv-demo
 RUNTIME_VENV := .venv-runtime
 PIP_FLAGS ?= --disable-pip-version-check -q
 
-.PHONY: demo test lint bench models-imitation models-ddpg models-metadata check-runtime-only clean
+.PHONY: demo test lint bench models-imitation models-ddpg models-metadata sign-models check-runtime-only clean
 
 demo: $(DEMO_VENV)/.installed
 	@mkdir -p out
@@ -50,6 +50,10 @@ models-ddpg: $(DEV_VENV)/.installed
 # Embed each shipped model's manifest in its ONNX metadata_props (re-runnable: no change the 2nd time).
 models-metadata: $(DEV_VENV)/.installed
 	$(DEV_VENV)/bin/python -m neuroctl.trainer.embed_manifest exported_models/*.onnx
+
+# Re-sign the shipped models with the demo key (examples/keys/README.md) after changing any of them.
+sign-models: $(DEMO_VENV)/.installed
+	NEUROCTL=$(CURDIR)/$(DEMO_VENV)/bin/neuroctl bash exported_models/sign_shipped.sh
 
 $(DEV_VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(DEV_VENV)

@@ -10,8 +10,14 @@
 # The ONNX model; siso_ddpg.manifest.json must lie beside it (sha256 and graph are checked).
 model: ../exported_models/siso_ddpg.onnx
 
-# Optional: refuse a model made for another plant (name, ts, sizes, bounds).
+# Required: refuse a model made for another plant (name, ts, sizes, bounds).
 plant: siso
+
+# Run only a model signed by one of these keys (its MODEL.sig.json, made by `neuroctl sign`): an
+# unsigned model, or any change to the ONNX file or its manifest, is refused.  This is the DEMO
+# key that signs the shipped models (examples/keys/README.md); a plant lists its own keys.
+trust:
+  public_keys: [keys/neuroctl-demo.pub]
 
 # The CAN bus: passed as is to the transport layer.
 transport:

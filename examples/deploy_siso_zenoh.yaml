@@ -10,9 +10,15 @@
 # the model's sha256 and its ONNX graph against the manifest before it starts.
 model: ../exported_models/siso_ddpg.onnx
 
-# Optional: the plant description the model must have been made for (a shipped name or a YAML
+# Required: the plant description the model must have been made for (a shipped name or a YAML
 # path).  Checks the manifest's plant name, sample time, sizes and bounds against it.
 plant: siso
+
+# Run only a model signed by one of these keys (its MODEL.sig.json, made by `neuroctl sign`): an
+# unsigned model, or any change to the ONNX file or its manifest, is refused.  This is the DEMO
+# key that signs the shipped models (examples/keys/README.md); a plant lists its own keys.
+trust:
+  public_keys: [keys/neuroctl-demo.pub]
 
 # How y (measurements), u (inputs), set points and status travel.  Passed as is to the transport
 # layer; docs/protocol.md has every key and the wire format.

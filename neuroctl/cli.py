@@ -24,6 +24,7 @@ COMMANDS = [
     ("run", "neuroctl.cmd_run"),
     ("setpoint", "neuroctl.cmd_setpoint"),
     ("keygen", "neuroctl.cmd_keygen"),
+    ("sign", "neuroctl.cmd_sign"),
 ]
 
 EPILOG = """\

@@ -13,13 +13,16 @@ HELP = "run a deployed controller on the edge: model + manifest, set point / out
 DESCRIPTION = """\
 Run one learned controller against a plant: read the measurement, run the model, write the input,
 every sample.  Everything is described by a deploy file and checked before anything starts (the
-model's sha256, its ONNX graph against its manifest, the plant, the sample time); --check stops
-after that.  Ctrl-C or SIGTERM stop it cleanly; the final status record is printed as JSON.
+model's sha256 and signature, its ONNX graph against its manifest, the plant, the sample time);
+--check stops after that, and says what it could not check.  Ctrl-C or SIGTERM stop it
+cleanly; the final status record is printed as JSON.
 
 example deploy file (docs/deploy.md explains every key; examples/deploy_siso_*.yaml):
 
   model: exported_models/siso_ddpg.onnx   # the ONNX file; NAME.manifest.json must lie beside it
-  plant: siso                             # optional: refuse a model made for another plant
+  plant: siso                             # required: refuse a model made for another plant
+  trust:                                  # optional: run only models signed by these keys
+    public_keys: [keys/neuroctl.pub]      #   neuroctl keygen --signing / neuroctl sign
   transport:                              # how y, u, set points and status travel
     kind: zenoh                           #   zenoh or can; see docs/deploy.md and docs/protocol.md
     prefix: neuroctl/siso
@@ -45,7 +48,8 @@ example deploy file (docs/deploy.md explains every key; examples/deploy_siso_*.y
 
 sections:
   model      the .onnx file (relative paths are relative to the deploy file)
-  plant      a shipped plant name or a plant YAML path; checks name, ts, sizes and bounds
+  plant      a shipped plant name or a plant YAML path; checks name, ts, sizes and bounds (required)
+  trust      public_keys: only a model whose signature (MODEL.sig.json) verifies runs
   transport  passed as is to the transport layer (zenoh or can)
   bounds     input limits, enforced at one point after the model: rate limit, then bounds
   setpoint   accepted set-point range and ramp rate; optional 'initial'
@@ -78,7 +82,8 @@ def main(args: argparse.Namespace) -> int:
     from neuroctl.runtime.deploy import load_deploy, make_transport
     from neuroctl.runtime.yamlconf import UserError
 
-    cfg = load_deploy(args.config)
+    # Without a plant the model cannot run, but --check still reports everything else.
+    cfg = load_deploy(args.config, require_plant=not args.check)
     if args.max_steps is not None and args.max_steps < 1:
         raise UserError(f"--max-steps must be >= 1, got {args.max_steps}")
     try:
@@ -90,10 +95,12 @@ def main(args: argparse.Namespace) -> int:
 
     if args.check:
         m = cfg.manifest
-        print(f"ok: {cfg.path}")
+        unchecked = _unchecked(cfg)
+        print(f"{'ok' if not unchecked else 'incomplete'}: {cfg.path}")
         print(f"  model      {cfg.model_path} ({m.name}, {m.action_kind}, window {m.features.window}x"
               f"{m.features.width}, sha256 {m.sha256[:12]}... verified)")
-        print(f"  plant      {cfg.plant.name if cfg.plant else '(not checked: no plant given)'}  "
+        print(f"  trust      {_trust_line(cfg)}")
+        print(f"  plant      {cfg.plant.name if cfg.plant else 'NOT CHECKED: no plant given'}  "
               f"n_u={m.n_u} n_y={m.n_y} ts={cfg.timing.ts} s")
         print(f"  bounds     u in [{cfg.limits.u_min.tolist()}, {cfg.limits.u_max.tolist()}], "
               f"|du| <= {cfg.limits.du_max.tolist()} per sample")
@@ -103,6 +110,8 @@ def main(args: argparse.Namespace) -> int:
         print(f"  timing     {cfg.timing.mode}, time_scale {cfg.timing.time_scale}, "
               f"max_steps {cfg.timing.max_steps}")
         print(f"  transport  {type(transport).__name__} (not opened)")
+        for line in unchecked:
+            print(f"  not checked: {line}")
         return 0
 
     from neuroctl.runtime.loop import build_loop
@@ -121,3 +130,24 @@ def main(args: argparse.Namespace) -> int:
     if printer is None:  # with --print-status the final record was just printed as published
         print(json.dumps(final), flush=True)
     return 0
+
+
+def _trust_line(cfg) -> str:
+    if cfg.trust is None:
+        return "no trust section: the model's origin is not checked (any model with a matching sha256 runs)"
+    from neuroctl.runtime.trust import load_signature, signature_path_for
+
+    sig = load_signature(signature_path_for(cfg.manifest.path))
+    return f"signature verified: signed by {sig.signer or '?'} (key {sig.key_id})"
+
+
+def _unchecked(cfg) -> list[str]:
+    """What --check could not verify, one line each (empty when everything was checked)."""
+    out = []
+    if cfg.plant is None:
+        out.append("plant: the manifest's plant name, sample time, sizes and bounds against the plant it will "
+                   "drive; 'neuroctl run' refuses to start without 'plant:'")
+        out.append("setpoint: the accepted set-point range against the plant's output range")
+    if cfg.trust is None:
+        out.append("trust: who made the model and that its manifest was not edited (add trust.public_keys)")
+    return out

@@ -133,15 +133,17 @@ class ControllerCore:
 
     @classmethod
     def from_manifest(cls, path: str | Path, plant_spec: PlantSpec | None = None, *, limits: Limits | None = None,
-                      fallback: FallbackPolicy | None = None, intra_op_threads: int = 1) -> ControllerCore:
+                      fallback: FallbackPolicy | None = None, intra_op_threads: int = 1,
+                      verify_blob=None) -> ControllerCore:
         """Load ``path`` (.onnx or .manifest.json), verify sha256 and graph, optionally check the plant.
 
-        Raises ``ConfigError`` (naming the manifest file and key) when anything does not match.
+        ``verify_blob(manifest, onnx_bytes)`` may refuse the model first (the deploy file's
+        signature check).  Raises ``ConfigError`` (naming the file and key) when anything does not match.
         """
         manifest = load_manifest(path)
         if plant_spec is not None:
             check_against_plant(manifest, plant_spec)
-        session = open_verified_session(manifest, intra_op_threads=intra_op_threads)
+        session = open_verified_session(manifest, intra_op_threads=intra_op_threads, verify_blob=verify_blob)
         return cls(manifest, session, limits=limits, fallback=fallback)
 
     # --- state -------------------------------------------------------------------------------

@@ -3,7 +3,8 @@
 Reference: docs/deploy.md; commented examples: examples/deploy_siso_*.yaml.  In short:
 
     model: siso_ddpg.onnx          # the ONNX file; its manifest lies beside it
-    plant: siso                    # optional: checks the manifest against this plant description
+    plant: siso                    # required to run: the manifest is checked against this plant
+    trust: {public_keys: [...]}    # optional: only models signed by one of these keys run
     transport: {...}               # handed to runtime.transport.config.transport_from_config
     bounds: {u_min, u_max, du_max} # optional, each only tighter than the manifest's
     setpoint: {min, max, max_rate, initial}
@@ -16,9 +17,11 @@ Times are process seconds (the plant's clock): the loop waits ``time_scale`` wal
 process second, so ``time_scale: 0.001`` runs a 1 s plant at 1 ms per sample in a test.
 
 ``load_deploy`` checks everything before anything starts: every key (unknown keys are refused),
-the model's manifest, its sha256 and ONNX graph, the plant, and the sample time in all three
-places.  Every error is a ``ConfigError`` naming the file, the key, the value and what was
-expected.  Relative paths are relative to the deploy file's folder.
+the model's manifest, its sha256 and ONNX graph, its signature (with ``trust``), the plant, and
+the sample time in all three places.  ``require_plant=False`` (``neuroctl run --check`` only)
+loads a file without ``plant`` so that the check can say what it could not compare.  Every error
+is a ``ConfigError`` naming the file, the key, the value and what was expected.
+Relative paths are relative to the deploy file's folder.
 """
 
 from __future__ import annotations
@@ -37,6 +40,7 @@ from neuroctl.runtime.manifest import (
     load_manifest,
     manifest_path_for,
     open_verified_session,
+    read_model_bytes,
 )
 from neuroctl.runtime.yamlconf import _MISSING, Section, load_yaml
 
@@ -44,7 +48,8 @@ if TYPE_CHECKING:
     from neuroctl.runtime.plant_spec import PlantSpec
     from neuroctl.runtime.transport.base import Transport
 
-TOP_KEYS = ("model", "plant", "transport", "bounds", "setpoint", "fallback", "timing", "initial_u", "status")
+TOP_KEYS = ("model", "plant", "trust", "transport", "bounds", "setpoint", "fallback", "timing", "initial_u",
+            "status")
 TIMING_MODES = ("periodic", "lockstep")
 _TS_TOL = 1e-9
 STALE_SAMPLES = 3  # default stale timeout: three samples without a measurement
@@ -85,6 +90,19 @@ class StatusConfig:
 
 
 @dataclass(frozen=True)
+class TrustConfig:
+    """Only models signed by one of ``public_keys`` run (runtime/trust.py, docs/deploy.md)."""
+
+    key_files: tuple[Path, ...]
+    public_keys: tuple  # Ed25519PublicKey, one per file
+
+    def verify(self, manifest: Manifest, onnx_bytes: bytes) -> None:
+        from neuroctl.runtime.trust import verify_model
+
+        verify_model(manifest, onnx_bytes, list(self.public_keys))
+
+
+@dataclass(frozen=True)
 class DeployConfig:
     path: Path
     model_path: Path
@@ -97,6 +115,12 @@ class DeployConfig:
     timing: TimingConfig
     initial_u: np.ndarray
     status: StatusConfig
+    trust: TrustConfig | None = None
+
+    @property
+    def verify_blob(self):
+        """The signature check for ``open_verified_session``; None without a trust section."""
+        return None if self.trust is None else self.trust.verify
 
     @property
     def n_u(self) -> int:
@@ -107,13 +131,14 @@ class DeployConfig:
         return self.manifest.n_y
 
 
-def load_deploy(path: str | Path, *, verify_model: bool = True) -> DeployConfig:
-    """Read and check a deploy file; with ``verify_model`` also the ONNX file (sha256, graph)."""
+def load_deploy(path: str | Path, *, verify_model: bool = True, require_plant: bool = True) -> DeployConfig:
+    """Read and check a deploy file; with ``verify_model`` also the ONNX file (sha256, graph, signature)."""
     path = Path(path)
-    return parse_deploy(load_yaml(path), path, verify_model=verify_model)
+    return parse_deploy(load_yaml(path), path, verify_model=verify_model, require_plant=require_plant)
 
 
-def parse_deploy(data: dict, path: str | Path, *, verify_model: bool = True) -> DeployConfig:
+def parse_deploy(data: dict, path: str | Path, *, verify_model: bool = True,
+                 require_plant: bool = True) -> DeployConfig:
     path = Path(path)
     base = path.parent
     top = Section(data, path)
@@ -133,9 +158,17 @@ def parse_deploy(data: dict, path: str | Path, *, verify_model: bool = True) -> 
                         f"'{manifest.model_path.name}')")
     n_u, n_y = manifest.n_u, manifest.n_y
 
+    trust = _trust(top, base)
+    if trust is not None and verify_model:
+        # First: a forged or edited model is reported as such, not as whatever it broke.
+        trust.verify(manifest, read_model_bytes(manifest))
     plant = _plant(top, base)
     if plant is not None:
         check_against_plant(manifest, plant)
+    elif require_plant:
+        raise top.error("plant", top.data.get("plant", _MISSING),
+                        "the plant this model will drive (a shipped name or a plant YAML path): the model's "
+                        "name, ts, sizes and bounds are checked against it before anything runs")
 
     if not top.has("transport"):
         raise top.error("transport", _MISSING,
@@ -153,11 +186,12 @@ def parse_deploy(data: dict, path: str | Path, *, verify_model: bool = True) -> 
     status_cfg = StatusConfig(status.get_float("period_s", 1.0, min=0.0))
 
     if verify_model:
-        open_verified_session(manifest)  # sha256, opset, tensor names, dtype, shapes, a trial run
+        # sha256, signature, opset, tensor names, dtype, shapes, a trial run
+        open_verified_session(manifest, verify_blob=None if trust is None else trust.verify)
 
     return DeployConfig(
         path=path, model_path=model_path, manifest=manifest, plant=plant, transport=transport, limits=limits,
-        setpoint=setpoint, fallback=fallback, timing=timing, initial_u=initial_u, status=status_cfg,
+        setpoint=setpoint, fallback=fallback, timing=timing, initial_u=initial_u, status=status_cfg, trust=trust,
     )
 
 
@@ -172,6 +206,21 @@ def _relative(base: Path, value: str) -> Path:
     p = Path(value).expanduser()
     # normpath: messages show examples/../models/x.onnx as models/x.onnx (no symlinks resolved).
     return p if p.is_absolute() else Path(os.path.normpath(base / p))
+
+
+def _trust(top: Section, base: Path) -> TrustConfig | None:
+    if not top.has("trust"):
+        return None
+    sec = top.section("trust")
+    sec.unknown_keys(("public_keys",))
+    files = sec.raw("public_keys")
+    if not isinstance(files, list) or not files or not all(isinstance(f, str) for f in files):
+        raise sec.error("public_keys", files, "a non-empty list of public key files (neuroctl keygen --signing)")
+    from neuroctl.runtime.trust import load_public_key
+
+    paths = tuple(_relative(base, f) for f in files)
+    keys = tuple(load_public_key(p, file=top.file, key=f"trust.public_keys[{i}]") for i, p in enumerate(paths))
+    return TrustConfig(paths, keys)
 
 
 def _plant(top: Section, base: Path) -> PlantSpec | None:

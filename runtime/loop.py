@@ -79,7 +79,8 @@ def build_loop(cfg: DeployConfig, transport: Transport | None = None, *, manage_
 
     ``on_status`` is called with every status record too (``neuroctl run --print-status``, tests).
     """
-    core = ControllerCore.from_manifest(cfg.model_path, cfg.plant, limits=cfg.limits, fallback=cfg.fallback.policy())
+    core = ControllerCore.from_manifest(cfg.model_path, cfg.plant, limits=cfg.limits, fallback=cfg.fallback.policy(),
+                                        verify_blob=cfg.verify_blob)
     if transport is None:
         transport = make_transport(cfg)
     return ControlLoop(core, transport, cfg, manage_transport=manage_transport, on_status=on_status)

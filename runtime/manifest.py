@@ -26,6 +26,7 @@ from __future__ import annotations
 import hashlib
 import json
 import re
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -244,14 +245,19 @@ def _vector(section: Section, key: str, n: int) -> list[float]:
 # --- the ONNX file ---------------------------------------------------------------------------
 
 
+def read_model_bytes(manifest: Manifest) -> bytes:
+    """The ONNX file's bytes, unchecked; a missing or unreadable file is a ``ConfigError``."""
+    try:
+        return manifest.model_path.read_bytes()
+    except OSError as exc:
+        raise manifest.error("model_file", manifest.model_path.name,
+                             f"an ONNX file beside the manifest ({manifest.model_path}: {exc.strerror})") from None
+
+
 def verify_model_file(manifest: Manifest) -> bytes:
     """The ONNX file's bytes, after checking it exists, has the manifest's sha256, opset and no external data."""
     key = "model_file"
-    try:
-        blob = manifest.model_path.read_bytes()
-    except OSError as exc:
-        raise manifest.error(key, manifest.model_path.name,
-                             f"an ONNX file beside the manifest ({manifest.model_path}: {exc.strerror})") from None
+    blob = read_model_bytes(manifest)
     digest = hashlib.sha256(blob).hexdigest()
     if digest != manifest.sha256:
         raise manifest.error("sha256", manifest.sha256,
@@ -270,8 +276,14 @@ def verify_model_file(manifest: Manifest) -> bytes:
     return blob
 
 
-def open_verified_session(manifest: Manifest, *, intra_op_threads: int = 1) -> onnxruntime.InferenceSession:
+def open_verified_session(manifest: Manifest, *, intra_op_threads: int = 1,
+                          verify_blob: Callable[[Manifest, bytes], None] | None = None,
+                          ) -> onnxruntime.InferenceSession:
     """An onnxruntime session on the verified file whose inputs/outputs match the manifest.
+
+    ``verify_blob(manifest, onnx_bytes)`` may refuse the model (raise ``ConfigError``) before
+    onnxruntime sees it: the deploy file's signature check (runtime/trust.py) runs on the very
+    bytes the session is made from.
 
     One intra-op thread: the graphs are tiny, so threads cost more in wake-ups than they save, and
     an edge device runs other work beside us.
@@ -279,6 +291,8 @@ def open_verified_session(manifest: Manifest, *, intra_op_threads: int = 1) -> o
     import onnxruntime as ort
 
     blob = verify_model_file(manifest)
+    if verify_blob is not None:
+        verify_blob(manifest, blob)
     opts = ort.SessionOptions()
     opts.intra_op_num_threads = intra_op_threads
     opts.inter_op_num_threads = 1

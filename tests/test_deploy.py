@@ -9,7 +9,10 @@ import pytest
 import runtime_models as rm
 import yaml
 from neuroctl.runtime.deploy import load_deploy, make_transport
+from neuroctl.runtime.trust import sign_model
 from neuroctl.runtime.yamlconf import ConfigError
+
+ROOT = Path(__file__).parents[1]
 
 
 @pytest.fixture
@@ -67,7 +70,7 @@ CASES = [
     ({"setpoint": {"max_rate": [-1.0]}}, "setpoint.max_rate", "positive rates"),
     ({"setpoint": {"initial": [12.0]}}, "setpoint.initial", "within"),
     ({"setpoint": {"ramp": 1}}, "setpoint.ramp", "no such key"),
-    ({"plant": None, "setpoint": {"max": [10.0]}}, "setpoint.min", "required without a plant"),
+    ({"plant": None}, "plant", "the plant this model will drive"),
     ({"fallback": {"mode": "freeze"}}, "fallback.mode", "one of hold, safe"),
     ({"fallback": {"mode": "safe"}}, "fallback.safe_u", "this key to be present"),
     ({"fallback": {"mode": "safe", "safe_u": [120.0]}}, "fallback.safe_u", "within the bounds"),
@@ -105,6 +108,12 @@ def test_each_wrong_key_is_named(tmp_path: Path, model: Path, change, key, expec
     assert ("manifest.json" in msg) if key.startswith("plant.") else (str(path) in msg), msg
 
 
+def test_without_a_plant_check_mode_still_needs_a_setpoint_range(tmp_path: Path, model: Path):
+    path = rm.write_deploy(tmp_path, model, plant=None, setpoint={"max": [10.0]})
+    with pytest.raises(ConfigError, match=r"key 'setpoint.min'.*required without a plant"):
+        load_deploy(path, require_plant=False)
+
+
 def test_tampered_model_is_refused_before_anything_starts(tmp_path: Path, model: Path):
     model.write_bytes(model.read_bytes() + b"\0")
     with pytest.raises(ConfigError, match="'sha256'"):
@@ -129,6 +138,8 @@ def test_the_shipped_examples_are_valid_deploy_files(tmp_path: Path, model: Path
     data = yaml.safe_load((Path(__file__).parents[1] / "examples" / example).read_text())
     assert data["model"] == "../exported_models/siso_ddpg.onnx"
     data["model"] = str(model)  # a test model for the same plant: everything else as shipped
+    sign_model(model, ROOT / "examples/keys/neuroctl-demo.key")
+    data["trust"]["public_keys"] = [str(ROOT / "examples" / k) for k in data["trust"]["public_keys"]]
     path = tmp_path / example
     path.write_text(yaml.safe_dump(data))
     cfg = load_deploy(path)
