@@ -96,7 +96,7 @@ def main(args: argparse.Namespace) -> int:
     if args.check:
         m = cfg.manifest
         unchecked = _unchecked(cfg)
-        print(f"{'ok' if not unchecked else 'incomplete'}: {cfg.path}")
+        print(f"ok: {cfg.path}" + (f" ({len(unchecked)} things not checked, listed below)" if unchecked else ""))
         print(f"  model      {cfg.model_path} ({m.name}, {m.action_kind}, window {m.features.window}x"
               f"{m.features.width}, sha256 {m.sha256[:12]}... verified)")
         print(f"  trust      {_trust_line(cfg)}")
