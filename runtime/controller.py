@@ -39,19 +39,16 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from neuroctl.runtime.action import INCREMENT
+from neuroctl.runtime.fallback import INVALID_MEASUREMENT, MODEL_NONFINITE, NO_SETPOINT
 from neuroctl.runtime.features import History
-from neuroctl.runtime.limits import Limits
+from neuroctl.runtime.limits import Limits, limit_floats
 from neuroctl.runtime.manifest import Manifest, check_against_plant, load_manifest, open_verified_session
 
 if TYPE_CHECKING:
     from neuroctl.runtime.plant_spec import PlantSpec
 
 FALLBACK_MODES = ("hold", "safe")
-# Reasons the core itself detects; the loop may pass any other short word (e.g. "stale").
-MODEL_NONFINITE = "model_nonfinite"
-INVALID_MEASUREMENT = "invalid_measurement"
-NO_SETPOINT = "no_setpoint"
-STALE = "stale"
 
 
 @dataclass(frozen=True)
@@ -108,15 +105,14 @@ class ControllerCore:
         else:
             self._safe_u = None
         self._sess = session
-        self._increment = manifest.action_kind == "increment"
+        self._increment = manifest.action_kind == INCREMENT
         self.history = History(manifest.features)
         # Preallocated model input: History writes each window into its own buffer and returns a
         # view of it; the feed dict is reused and only its value is swapped.
         self._in_name = manifest.input_name
         self._feed = {manifest.input_name: self.history.buf}
         self._out_names = [manifest.output_name]
-        # The limit arithmetic runs on Python floats: for the 1-4 inputs of a process loop that is
-        # several times faster than numpy's per-call overhead (np.clip alone costs ~3 us).
+        # The limit arithmetic runs on Python floats (``limit_floats``: faster for a few inputs).
         self._u_min = self.limits.u_min.tolist()
         self._u_max = self.limits.u_max.tolist()
         self._du_max = self.limits.du_max.tolist()
@@ -212,22 +208,8 @@ class ControllerCore:
         return np.array(self._u)
 
     def _limit(self, cmd: list[float]) -> None:
-        """THE limit point: rate limit around u[k-1], then the bounds (which win); sets u[k]."""
-        prev, du, lo, hi = self._u, self._du_max, self._u_min, self._u_max
-        out = []
-        rate_hit = bound_hit = False
-        for i, v in enumerate(cmd):
-            p, d = prev[i], du[i]
-            if v > p + d:
-                v, rate_hit = p + d, True
-            elif v < p - d:
-                v, rate_hit = p - d, True
-            if v > hi[i]:
-                v, bound_hit = hi[i], True
-            elif v < lo[i]:
-                v, bound_hit = lo[i], True
-            out.append(v)
-        self._u = out
+        """THE limit point: ``runtime.limits``' rule (rate limit around u[k-1], then the bounds); sets u[k]."""
+        self._u, rate_hit, bound_hit = limit_floats(cmd, self._u, self._u_min, self._u_max, self._du_max)
         if rate_hit:
             _bump(self.counters.limited, "rate")
         if bound_hit:

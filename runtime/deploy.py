@@ -33,7 +33,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 from neuroctl.runtime.controller import FALLBACK_MODES, FallbackPolicy
-from neuroctl.runtime.limits import Limits
+from neuroctl.runtime.limits import Limits, bounds_problem, looser_problems
 from neuroctl.runtime.manifest import (
     Manifest,
     check_against_plant,
@@ -226,19 +226,10 @@ def _trust(top: Section, base: Path) -> TrustConfig | None:
 def _plant(top: Section, base: Path) -> PlantSpec | None:
     if not top.has("plant") or top.raw("plant") is None:
         return None
-    value = top.get_str("plant")
     # Only numpy + yaml: plant_spec, never sim_bridge.plant (which may pull in python-control).
-    from neuroctl.runtime.plant_spec import PLANTS_DIR, load_plant_spec, plant_names
+    from neuroctl.runtime.plant_spec import load_plant_spec
 
-    looks_like_path = value.endswith((".yaml", ".yml")) or "/" in value
-    if looks_like_path:
-        candidate = _relative(base, value)
-        if not candidate.is_file():
-            raise top.error("plant", value, f"a plant YAML file (looked for {candidate})")
-        return load_plant_spec(candidate)
-    if not (PLANTS_DIR / f"{value}.yaml").is_file():
-        raise top.error("plant", value, "a shipped plant (" + ", ".join(plant_names()) + ") or a path to a YAML file")
-    return load_plant_spec(value)
+    return load_plant_spec(top.get_str("plant"), base=base, file=top.file, key="plant")
 
 
 def _bounds(top: Section, manifest: Manifest) -> Limits:
@@ -250,16 +241,13 @@ def _bounds(top: Section, manifest: Manifest) -> Limits:
     u_max = np.array(sec.get_vector("u_max", n_u, outer.u_max.tolist()))
     du_max = np.array(sec.get_vector("du_max", n_u, outer.du_max.tolist()))
     src = f"the model's bounds in {manifest.path.name}; a deploy file may only tighten them"
-    if np.any(u_min < outer.u_min):
-        raise sec.error("u_min", u_min.tolist(), f">= {outer.u_min.tolist()}, {src}")
-    if np.any(u_max > outer.u_max):
-        raise sec.error("u_max", u_max.tolist(), f"<= {outer.u_max.tolist()}, {src}")
-    if np.any(du_max > outer.du_max):
-        raise sec.error("du_max", du_max.tolist(), f"<= {outer.du_max.tolist()}, {src}")
-    if np.any(du_max <= 0):
-        raise sec.error("du_max", du_max.tolist(), "positive largest moves per sample")
-    if np.any(u_min >= u_max):
-        raise sec.error("u_min", u_min.tolist(), f"each u_min < u_max (u_max is {u_max.tolist()})")
+    looser = looser_problems(Limits(u_min, u_max, du_max), outer)
+    if looser:
+        key, value, expected = looser[0]
+        raise sec.error(key, value, f"{expected}, {src}")
+    problem = bounds_problem(u_min, u_max, du_max)
+    if problem:
+        raise sec.error(*problem)
     return Limits.of(u_min, u_max, du_max, n_u)
 
 

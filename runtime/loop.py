@@ -38,7 +38,7 @@ core holds ``initial_u`` (fallback reason ``no_setpoint``).
 Staleness: no accepted measurement for ``fallback.stale_timeout_s`` (process seconds, scaled like
 everything else, measured on this device's clock from reception, not the sender's stamp) is a
 stale period: ``stale: true`` in the status, counted once per period in ``stale_periods``.  In
-periodic mode each tick then calls ``core.fallback(t, "stale")`` (hold or safe input, still
+periodic mode each tick then calls ``core.fallback(t, STALE)`` (hold or safe input, still
 limited, history still fed); the first tick after a fresh measurement is back on the model, rate
 limited from the held input (bumpless).  Before the first measurement the reason is
 ``no_measurement``.  In lockstep mode there is no tick to fill: the stale period is flagged and the
@@ -65,6 +65,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from neuroctl.runtime.controller import ControllerCore
 from neuroctl.runtime.deploy import DeployConfig, SetpointLimits, make_transport
+from neuroctl.runtime.fallback import NO_MEASUREMENT, NO_SETPOINT, STALE
 
 if TYPE_CHECKING:
     from neuroctl.runtime.transport.base import Sample, Transport
@@ -204,13 +205,13 @@ class ControlLoop:
             sp = self.setpoint.advance()
             if now - self._y_wall > stale_wall:
                 self._mark_stale(True)
-                u = core.fallback(t, "stale")
+                u = core.fallback(t, STALE)
             else:
                 self._mark_stale(False)
                 if self._y is None:
-                    u = core.fallback(t, "no_measurement")
+                    u = core.fallback(t, NO_MEASUREMENT)
                 elif sp is None:
-                    u = core.fallback(t, "no_setpoint")
+                    u = core.fallback(t, NO_SETPOINT)
                 else:
                     u = core.update(self._y, sp, t)
             send("u", k, time.time(), u)
@@ -232,7 +233,7 @@ class ControlLoop:
                 t0 = time.perf_counter_ns()
                 self._mark_stale(False)
                 sp = self.setpoint.advance()
-                u = core.fallback(sample.t, "no_setpoint") if sp is None else core.update(self._y, sp, sample.t)
+                u = core.fallback(sample.t, NO_SETPOINT) if sp is None else core.update(self._y, sp, sample.t)
                 send("u", sample.seq, sample.t, u)
                 self._record_step(t0)
             elif now - self._y_wall > stale_wall:
@@ -313,7 +314,7 @@ class ControlLoop:
     def status(self) -> dict[str, Any]:
         core, c = self.core, self.core.counters
         mode = "fallback" if self.stale or core.mode == "fallback" else "model"
-        reason = "stale" if self.stale else core.fallback_reason
+        reason = STALE if self.stale else core.fallback_reason
         sp, target = self.setpoint.in_force, self.setpoint.target
         tc = self.transport.counters
         link = getattr(self.transport, "link", None)

@@ -32,7 +32,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from neuroctl.runtime.action import ACTION_KINDS
 from neuroctl.runtime.features import SIGNALS, FeatureSpec
+from neuroctl.runtime.limits import bounds_problem
 from neuroctl.runtime.yamlconf import ConfigError, Section
 
 if TYPE_CHECKING:  # only for type hints: the runtime never needs a plant description
@@ -42,7 +44,6 @@ if TYPE_CHECKING:  # only for type hints: the runtime never needs a plant descri
 MANIFEST_FORMAT = "neuroctl.manifest/1"
 MANIFEST_SUFFIX = ".manifest.json"
 MIN_OPSET = 17
-ACTION_KINDS = ("absolute", "increment")
 TOP_KEYS = (
     "format", "name", "model_file", "sha256", "plant", "onnx", "features", "action", "bounds",
     "normalisation", "training", "created", "neuroctl_version",
@@ -94,6 +95,33 @@ class Manifest:
 
     def error(self, key: str, value: Any, expected: str) -> ConfigError:
         return ConfigError(self.path, key, value, expected)
+
+
+def manifest_data(*, name: str, model_file: str, plant: PlantSpec, opset: int, input_name: str,
+                  output_name: str, features: FeatureSpec, action_kind: str, u_min, u_max, du_max,
+                  normalisation: str, training: dict[str, Any], created: str | None,
+                  neuroctl_version: str | None, sha256: str = "") -> dict[str, Any]:
+    """A manifest as the exporter writes it: the layout ``parse_manifest`` reads (docs/manifest.md).
+
+    ``sha256`` is filled in once the ONNX file (with this manifest embedded) is written.
+    """
+    return {
+        "format": MANIFEST_FORMAT,
+        "name": name,
+        "model_file": model_file,
+        "sha256": sha256,
+        "plant": {"name": plant.name, "ts": plant.ts, "n_u": plant.n_u, "n_y": plant.n_y,
+                  "inputs": list(plant.inputs), "outputs": list(plant.outputs)},
+        "onnx": {"opset": opset, "input": input_name, "output": output_name, "dtype": "float32"},
+        "features": features.to_dict(),
+        "action": {"kind": action_kind},
+        "bounds": {"u_min": np.asarray(u_min, float).tolist(), "u_max": np.asarray(u_max, float).tolist(),
+                   "du_max": np.asarray(du_max, float).tolist()},
+        "normalisation": {"inside_model": True, "description": normalisation},
+        "training": training,
+        "created": created,
+        "neuroctl_version": neuroctl_version,
+    }
 
 
 def manifest_path_for(path: str | Path) -> Path:
@@ -186,10 +214,9 @@ def parse_manifest(data: dict[str, Any], path: str | Path) -> Manifest:
     u_min = np.array(_vector(bounds, "u_min", n_u))
     u_max = np.array(_vector(bounds, "u_max", n_u))
     du_max = np.array(_vector(bounds, "du_max", n_u))
-    if np.any(u_min >= u_max):
-        raise bounds.error("u_min", u_min.tolist(), f"each u_min < u_max (u_max is {u_max.tolist()})")
-    if np.any(du_max <= 0):
-        raise bounds.error("du_max", du_max.tolist(), "positive largest moves per sample")
+    problem = bounds_problem(u_min, u_max, du_max)
+    if problem:
+        raise bounds.error(*problem)
 
     norm = _section(top, "normalisation")
     norm.unknown_keys(("inside_model", "description"))

@@ -13,6 +13,7 @@ Validation happens here, once, so that the ``Plant`` can trust what it is given.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -75,22 +76,33 @@ def plant_names() -> list[str]:
     return sorted(p.stem for p in PLANTS_DIR.glob("*.yaml"))
 
 
-def resolve_plant_path(name_or_path: str | Path) -> Path:
-    """A shipped plant by name (``siso``) or any YAML file by path."""
-    candidate = Path(name_or_path)
-    if candidate.suffix in (".yaml", ".yml") or candidate.exists():
+def resolve_plant_path(name_or_path: str | Path, *, base: str | Path | None = None,
+                       file: str | Path = "<command line>", key: str = "plant") -> Path:
+    """The YAML file of a plant: a path (a ``Path``, or text ending in .yaml/.yml or holding a
+    '/'), relative to ``base`` (default: the working directory), else a shipped plant's name.
+
+    A file in the working directory never shadows a shipped plant of the same name.  Errors are
+    ``ConfigError`` naming ``file`` and ``key`` (where the value was read: the command line, a
+    deploy file, ...).
+    """
+    text = str(name_or_path)
+    if isinstance(name_or_path, Path) or text.endswith((".yaml", ".yml")) or "/" in text:
+        candidate = Path(text).expanduser()
+        if base is not None and not candidate.is_absolute():
+            candidate = Path(os.path.normpath(Path(base) / candidate))
+        if not candidate.is_file():
+            raise ConfigError(file, key, text, f"a plant YAML file (looked for {candidate})")
         return candidate
-    path = PLANTS_DIR / f"{name_or_path}.yaml"
-    if not path.exists():
-        raise ConfigError(
-            "<command line>", "plant", str(name_or_path),
-            "a shipped plant (" + ", ".join(plant_names()) + ") or a path to a plant YAML file",
-        )
+    path = PLANTS_DIR / f"{text}.yaml"
+    if not path.is_file():
+        raise ConfigError(file, key, text,
+                          "a shipped plant (" + ", ".join(plant_names()) + ") or a path to a plant YAML file")
     return path
 
 
-def load_plant_spec(name_or_path: str | Path) -> PlantSpec:
-    path = resolve_plant_path(name_or_path)
+def load_plant_spec(name_or_path: str | Path, **where: Any) -> PlantSpec:
+    """Resolve (``resolve_plant_path``; ``where``: its base, file and key) and read a plant description."""
+    path = resolve_plant_path(name_or_path, **where)
     return parse_plant_spec(load_yaml(path), path)
 
 

@@ -10,7 +10,6 @@ from neuroctl.trainer.env import (
     TaskConfig,
     TrackingEnv,
     TrackingVecEnv,
-    apply_action,
     closed_loop_batch,
     training_setpoints,
 )
@@ -93,14 +92,6 @@ def test_batch_features_match_the_runtime_history():
             bf.push(y[k:k + 1], sp[k:k + 1], u_prev[k:k + 1])
         np.testing.assert_allclose(bf.buf[0], want[k], rtol=1e-6, atol=1e-6)
         np.testing.assert_allclose(h.push(y[k], sp[k], u_prev[k])[0], want[k], rtol=1e-6, atol=1e-6)
-
-
-def test_limit_rule_is_the_runtimes():
-    u_prev = np.array([[40.0, 10.0]])
-    # increment: rate limit on the move, then the bounds
-    np.testing.assert_allclose(apply_action(np.array([[30.0, -30.0]]), u_prev, "increment", 0, 50, 5), [[45, 5]])
-    np.testing.assert_allclose(apply_action(np.array([[30.0, -30.0]]), u_prev, "increment", 0, 50, 50), [[50, 0]])
-    np.testing.assert_allclose(apply_action(np.array([[70.0, 3.0]]), u_prev, "absolute", 0, 50, 100), [[50, 3]])
 
 
 def test_closed_loop_batch_matches_run_closed_loop_with_a_linear_policy():

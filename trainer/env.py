@@ -5,9 +5,9 @@ The task is Part 2 of docs/ddpg.md (after [AdCONIP 2017] Algorithm 1):
 - observation: the model-input window of ``runtime.features`` (flattened), i.e. exactly what the
   runtime's ``History`` will feed the exported actor, so nothing is lost between training and
   deployment;
-- action: u in the plant's bounds (``absolute``) or a move Δu (``increment``), applied with the
-  runtime's limit rule (``apply_action``: rate limit around u[k-1], then the bounds, exactly as
-  ``runtime.controller.ControllerCore._limit``);
+- action: u in the plant's bounds (``absolute``) or a move Δu (``increment``), the action kinds
+  of ``runtime.action``, applied with the runtime's limit rule (``runtime.limits.limit``: rate
+  limit around u[k-1], then the bounds, the rule ``ControllerCore._limit`` applies);
 - reward: ``c`` if every output is within ``eps`` of its set point, else ``-sum_i |y_i - y_sp,i|``,
   computed on the output the action produced, y[k+1] (noise-free: measurement noise, where
   training adds it, only reaches the observation);
@@ -28,12 +28,12 @@ from dataclasses import dataclass
 
 import gymnasium as gym
 import numpy as np
+from neuroctl.runtime.action import ABSOLUTE, INCREMENT, check_action_kind, command
 from neuroctl.runtime.features import FeatureSpec
+from neuroctl.runtime.limits import limit, unchanged_interval
 from neuroctl.runtime.plant_spec import PlantSpec, load_plant_spec
 from neuroctl.sim_bridge.closed_loop import OE_TAIL
 from neuroctl.sim_bridge.plant import Plant
-
-ACTION_KINDS = ("absolute", "increment")
 
 
 @dataclass(frozen=True)
@@ -62,8 +62,7 @@ class TaskConfig:
     output_variance_max: float = 0.0
 
     def __post_init__(self) -> None:
-        if self.action_kind not in ACTION_KINDS:
-            raise ValueError(f"action_kind must be one of {ACTION_KINDS}, got {self.action_kind!r}")
+        check_action_kind(self.action_kind)
         if self.y0_mode not in ("uniform", "grid"):
             raise ValueError(f"y0_mode must be 'uniform' or 'grid', got {self.y0_mode!r}")
 
@@ -90,7 +89,7 @@ def training_setpoints(plant: Plant, task: TaskConfig) -> np.ndarray:
 
 def action_bounds(plant: Plant | PlantSpec, task: TaskConfig) -> tuple[np.ndarray, np.ndarray]:
     """The agent's action box: u's bounds, or +-du_limit for increments."""
-    if task.action_kind == "absolute":
+    if task.action_kind == ABSOLUTE:
         return np.asarray(plant.u_min, float), np.asarray(plant.u_max, float)
     du = np.asarray(plant.du_max if task.du_limit is None else
                     np.minimum(task.du_limit, plant.du_max), float)
@@ -100,16 +99,14 @@ def action_bounds(plant: Plant | PlantSpec, task: TaskConfig) -> tuple[np.ndarra
 def limits_for(plant: Plant | PlantSpec, task: TaskConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(u_min, u_max, du_max) the runtime applies; training applies the same."""
     du = np.asarray(plant.du_max, float)
-    if task.action_kind == "increment" and task.du_limit is not None:
+    if task.action_kind == INCREMENT and task.du_limit is not None:
         du = np.minimum(du, task.du_limit)
     return np.asarray(plant.u_min, float), np.asarray(plant.u_max, float), du
 
 
 def apply_action(a: np.ndarray, u_prev: np.ndarray, kind: str, u_min, u_max, du_max) -> np.ndarray:
-    """The runtime's limit rule: command, then rate limit around u[k-1], then bounds."""
-    cmd = u_prev + a if kind == "increment" else a
-    u = np.clip(cmd, u_prev - du_max, u_prev + du_max)
-    return np.clip(u, u_min, u_max)
+    """The input the runtime applies for action ``a``: its command (``kind``), then the limit rule."""
+    return limit(command(a, u_prev, kind), u_prev, u_min, u_max, du_max)
 
 
 def effective_action_bounds(u_prev: np.ndarray, kind: str, u_min, u_max, du_max) -> tuple[np.ndarray, np.ndarray]:
@@ -118,9 +115,8 @@ def effective_action_bounds(u_prev: np.ndarray, kind: str, u_min, u_max, du_max)
     Outside it the applied input no longer moves with the action, so the critic learns nothing
     about it and the actor should not go there.
     """
-    lo = np.maximum(u_prev - du_max, u_min)
-    hi = np.minimum(u_prev + du_max, u_max)
-    if kind == "increment":
+    lo, hi = unchanged_interval(u_prev, u_min, u_max, du_max)
+    if kind == INCREMENT:
         return lo - u_prev, hi - u_prev
     return lo, hi
 
@@ -192,8 +188,6 @@ class TrackingVecEnv:
         self.t = np.zeros(n_envs, dtype=int)
         self.hold = np.zeros(n_envs, dtype=int)
         self.noise_std = np.zeros((n_envs, 1))
-        # Inverse of (I - A) times gain-scaled B: the state at rest for a given input.
-        self._rest = np.linalg.solve(np.eye(self.plant.n_x) - self.plant.A, self.plant.B * self.plant.gain)
 
     def seed(self, seed: int) -> None:
         self.rng = np.random.default_rng(seed)
@@ -224,8 +218,7 @@ class TrackingVecEnv:
             sp = self.setpoints[self.rng.integers(0, len(self.setpoints), n)] if y_sp is None else \
                 np.broadcast_to(y_sp, (n, self.n_y))
             u_rest = self.plant.steady_input(y0)
-            self.plant.x[idx] = u_rest @ self._rest.T
-            self.plant.u_rest[idx] = u_rest
+            self.plant.settle(u_rest, idx)
             if self.task.output_variance_max > 0:
                 self.noise_std[idx, 0] = np.sqrt(self.rng.uniform(0, self.task.output_variance_max, n))
             y = self._measure(self.plant.output())[idx]  # measured (noise included) like any sample

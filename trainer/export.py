@@ -19,13 +19,16 @@ from typing import Any
 
 import numpy as np
 import torch
+from neuroctl.runtime.action import check_action_kind
 from neuroctl.runtime.features import FeatureSpec
 
-# The runtime is the reader of what we write: share its names and hashing, not a copy of them.
+# The runtime is the reader of what we write: share its layout, names and hashing, not a copy of them.
 from neuroctl.runtime.manifest import (  # noqa: F401 (re-exported)
     MANIFEST_FORMAT,
     embedded_metadata,
+    manifest_data,
     manifest_path_for,
+    parse_manifest,
     sha256_file,
 )
 from neuroctl.runtime.plant_spec import PlantSpec
@@ -70,8 +73,7 @@ def export_policy(
     ``parity_samples`` are representative windows (N, window, width); random windows around them
     are also checked, so the parity test covers the operating range and not only zeros.
     """
-    if action_kind not in ("absolute", "increment"):
-        raise ValueError(f"action_kind must be 'absolute' or 'increment', got {action_kind!r}")
+    check_action_kind(action_kind)
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     policy = policy.to("cpu").eval()
@@ -86,33 +88,20 @@ def export_policy(
             dynamo=False,
         )
 
-    manifest = {
-        "format": MANIFEST_FORMAT,
-        "name": out.stem,
-        "model_file": out.name,
-        "sha256": "",  # of the file with the manifest embedded, below
-        "plant": {
-            "name": plant.name, "ts": plant.ts, "n_u": plant.n_u, "n_y": plant.n_y,
-            "inputs": list(plant.inputs), "outputs": list(plant.outputs),
-        },
-        "onnx": {"opset": OPSET, "input": INPUT_NAME, "output": OUTPUT_NAME, "dtype": "float32"},
-        "features": features.to_dict(),
-        "action": {"kind": action_kind},
-        "bounds": {
-            "u_min": np.asarray(plant.u_min if u_min is None else u_min, float).tolist(),
-            "u_max": np.asarray(plant.u_max if u_max is None else u_max, float).tolist(),
-            "du_max": np.asarray(plant.du_max if du_max is None else du_max, float).tolist(),
-        },
-        "normalisation": {"inside_model": True, "description": normalisation},
-        "training": {k: v for k, v in record.__dict__.items() if v is not None},
-        "created": dt.datetime.now(dt.timezone.utc).replace(microsecond=0).isoformat(),
-        "neuroctl_version": _version(),
-    }
+    manifest = manifest_data(
+        name=out.stem, model_file=out.name, plant=plant, opset=OPSET, input_name=INPUT_NAME,
+        output_name=OUTPUT_NAME, features=features, action_kind=action_kind,
+        u_min=plant.u_min if u_min is None else u_min, u_max=plant.u_max if u_max is None else u_max,
+        du_max=plant.du_max if du_max is None else du_max, normalisation=normalisation,
+        training={k: v for k, v in record.__dict__.items() if v is not None},
+        created=dt.datetime.now(dt.timezone.utc).replace(microsecond=0).isoformat(), neuroctl_version=_version(),
+    )
     # The file describes itself: the manifest (less its sidecar-only keys) in metadata_props.
     out.write_bytes(with_metadata(buf.getvalue(), embedded_metadata(manifest)))
     check_parity(policy, out, features, parity_samples, tolerance)
     manifest["sha256"] = sha256_file(out)
     mpath = manifest_path_for(out)
+    parse_manifest(manifest, mpath)  # what we write is what the runtime reads
     mpath.write_text(json.dumps(manifest, indent=2) + "\n")
     return mpath
 

@@ -28,8 +28,9 @@ import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
+from neuroctl.runtime.limits import Limits, limit_floats
 from neuroctl.runtime.plant_spec import PlantSpec, load_plant_spec
-from neuroctl.sim_bridge.plant import discrete_model
+from neuroctl.sim_bridge.plant import discrete_model, rest_state
 from numpy.typing import ArrayLike
 
 
@@ -116,8 +117,7 @@ class MPC:
         self.du_max = _vec(s.du_max, self.spec.du_max, n_u)
         self.w_y = _vec(s.w_y, None, n_y)
         self.w_du = _vec(s.w_du, None, n_u)
-        if np.any(self.u_min >= self.u_max) or np.any(self.du_max <= 0):
-            raise ValueError("MPC bounds need u_min < u_max and du_max > 0")
+        Limits.of(self.u_min, self.u_max, self.du_max, n_u)  # the runtime's checks: u_min < u_max, du_max > 0
         self.solver = None
         self.n_steps = 0
         self.n_failed = 0        # solves that gave no usable answer: the last input was held
@@ -180,7 +180,7 @@ class MPC:
         self._lu_base = np.stack([np.tile(self.u_min, (m, 1)), np.tile(self.u_max, (m, 1))])
         self._lu_in = self._lu[:, :n_dec].reshape(2, m, n_u)   # a view into both rows
         self._l_in, self._u_in = self._lu[0, :n_dec], self._lu[1, :n_dec]   # the same, per row
-        self._limits = (self.du_max.tolist(), self.u_min.tolist(), self.u_max.tolist())
+        self._limits = (self.u_min.tolist(), self.u_max.tolist(), self.du_max.tolist())
         self._one = n_u == 1
         self._lim1 = (-float(self.du_max[0]), float(self.du_max[0]), float(self.u_min[0]), float(self.u_max[0]))
 
@@ -207,7 +207,7 @@ class MPC:
         self._uprev[:] = u0
         self._up1 = float(u0[0])
         # At rest xhat[k-1] = xhat[k] = the steady state of u0.
-        self._xprev[:] = np.linalg.solve(np.eye(self.n_x) - self.A, self.B @ u0)
+        self._xprev[:] = rest_state(self.A, self.B, u0)
         self.n_steps = self.n_failed = self.n_inaccurate = 0
 
     def update(self, y: ArrayLike, y_sp: ArrayLike, t: float = 0.0) -> np.ndarray:
@@ -240,21 +240,19 @@ class MPC:
             self.n_failed += 1
             self.last_status = str(res.info.status)
             dx = np.zeros(self.n_u)
-        # The QP meets its constraints only to within eps; clip so the commanded input never
-        # breaks a bound (evaluation counts violations with a 1e-9 tolerance).  Rate first, then
-        # range: from an input inside the range, clipping to the range only shortens the move.
-        # Plain floats: for a handful of inputs several times cheaper than numpy calls.
+        # The QP meets its constraints only to within eps; the runtime's limit rule (rate, then
+        # range) makes sure the commanded input never breaks a bound (evaluation counts
+        # violations with a 1e-9 tolerance).  Plain floats: for a handful of inputs several times
+        # cheaper than numpy calls.
         if self._one:
-            ndu, du, lo, hi = self._lim1
-            u1 = min(max(self._up1 + min(max(float(dx[0]), ndu), du), lo), hi)
+            (u1,), _, _ = limit_floats([self._up1 + float(dx[0])], [self._up1], *self._limits)
             self._up1 = u1
             self._uprev[0] = u1
             u = np.array((u1,))
         else:
-            u = np.array([
-                min(max(up + min(max(d, -dm), dm), lo), hi)
-                for up, d, dm, lo, hi in zip(self._uprev.tolist(), dx[:self.n_u].tolist(), *self._limits)
-            ])
+            prev = self._uprev.tolist()
+            cmd = [up + d for up, d in zip(prev, dx[:self.n_u].tolist())]
+            u = np.array(limit_floats(cmd, prev, *self._limits)[0])
             self._uprev[:] = u
         self._xprev[:] = self._xnow
         return u

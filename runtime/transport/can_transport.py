@@ -22,6 +22,7 @@ import zlib
 from pathlib import Path
 
 import numpy as np
+from neuroctl.runtime.fallback import OTHER_REASON_CODE, REASON_CODES, REASON_NAMES
 from neuroctl.runtime.transport.base import ROLES, Counters, Sample, Transport
 from neuroctl.runtime.transport.errors import TransportOpenError
 from neuroctl.runtime.transport.sequence import LinkStats, ReplyCache, SequenceGate, new_stream_id
@@ -38,10 +39,6 @@ UINT32_MAX = 2**32 - 1
 
 SENDS = {"controller": ("u",), "plant": ("y",), "operator": ("setpoint",)}
 RECEIVES = {"controller": ("y", "setpoint"), "plant": ("u",), "operator": ()}
-FALLBACK_REASONS = {None: 0, "model_nonfinite": 1, "invalid_measurement": 2, "no_measurement": 3,
-                    "no_setpoint": 4, "stale": 5}
-FALLBACK_REASON_NAMES = {code: name for name, code in FALLBACK_REASONS.items()}
-OTHER_REASON = 255
 
 
 @functools.cache
@@ -305,7 +302,7 @@ def status_signals(status: dict, stream: int) -> dict:
     return {
         "Mode": 1 if status.get("mode") == "fallback" else 0,
         "Stale": 1 if status.get("stale") else 0,
-        "FallbackReason": FALLBACK_REASONS.get(reason, OTHER_REASON),
+        "FallbackReason": REASON_CODES.get(reason, OTHER_REASON_CODE),
         "Steps": _u32(status.get("steps")),
         "Uptime": float(status.get("uptime_s") or 0.0),
         "RejectedTransport": _u32(_total(rejected.get("transport", {}))),
@@ -330,7 +327,7 @@ def status_record(fields: dict) -> dict:
         "format": "neuroctl.status-can/1",
         "mode": "fallback" if int(fields["Mode"]) else "model",
         "stale": bool(int(fields["Stale"])),
-        "fallback_reason": FALLBACK_REASON_NAMES.get(code, "other"),
+        "fallback_reason": REASON_NAMES.get(code, "other"),
         "steps": int(fields["Steps"]),
         "uptime_s": float(fields["Uptime"]),
         "rejected_total": {"transport": int(fields["RejectedTransport"]), "loop": int(fields["RejectedLoop"]),
