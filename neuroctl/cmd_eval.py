@@ -38,53 +38,23 @@ examples:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--plant", required=True, help="shipped plant name (see 'neuroctl plants') or a plant YAML path")
+    from neuroctl.plant_args import add_plant_argument, add_plant_variation_arguments
+
+    add_plant_argument(p)
     p.add_argument("--model", required=True, metavar="{mpc|PATH.onnx}",
                    help="'mpc' for the MPC teacher, or an exported ONNX model with its manifest beside it")
     p.add_argument("--setpoint", required=True, nargs="+", metavar="SP",
                    help="one or more constant set points, one run each; MIMO: comma tuple, e.g. 2.5,2")
     p.add_argument("--steps", type=int, default=1000, help="samples per run (default 1000)")
-    p.add_argument("--gain-scale", type=str, default=None, metavar="G",
-                   help="plant gain factor (one value, or one per input as a comma tuple); default: the plant's")
-    p.add_argument("--y0", type=str, default=None, metavar="Y",
-                   help="start at rest at this output (comma tuple for MIMO); default 0 (the plant's y0)")
-    p.add_argument("--output-noise", type=float, default=None, metavar="VAR", help="output noise variance")
-    p.add_argument("--input-noise", type=float, default=None, metavar="VAR", help="input noise variance")
-    p.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
+    add_plant_variation_arguments(p)
     p.add_argument("--plot", metavar="FILE.png", default=None, help="draw every run's output and input")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
-
-
-def parse_tuple(text: str, n: int, what: str, per: str = "output") -> list[float]:
-    """'2' or '2,2.5' -> exactly n floats, one per output (or per input)."""
-    from neuroctl.runtime.yamlconf import UserError
-
-    try:
-        values = [float(v) for v in text.split(",")]
-    except ValueError:
-        raise UserError(f"{what} {text!r} is not a number or a comma-separated tuple of numbers") from None
-    if len(values) != n:
-        raise UserError(f"{what} {text!r} has {len(values)} value(s); this plant has {n} "
-                        f"{per}(s): give {n}, comma-separated")
-    if not all(v == v and abs(v) != float("inf") for v in values):
-        raise UserError(f"{what} {text!r} must be finite")
-    return values
-
-
-def check_in_range(values: list[float], spec, what: str) -> None:
-    from neuroctl.runtime.yamlconf import UserError
-
-    for i, v in enumerate(values):
-        lo, hi = float(spec.y_min[i]), float(spec.y_max[i])
-        if not lo <= v <= hi:
-            raise UserError(f"{what} {v:g} for output {spec.outputs[i]!r} is outside {spec.name}'s output range "
-                            f"[{lo:g}, {hi:g}]")
 
 
 def main(args: argparse.Namespace) -> int:
     import json
 
-    from neuroctl.runtime.plant_spec import load_plant_spec
+    from neuroctl.plant_args import plant_options, setpoints_from_args
     from neuroctl.runtime.yamlconf import UserError
     from neuroctl.sim_bridge.closed_loop import (
         plot_trajectories,
@@ -93,25 +63,12 @@ def main(args: argparse.Namespace) -> int:
         run_metrics,
         setpoint_schedule,
     )
-    from neuroctl.sim_bridge.plant import Plant
 
-    spec = load_plant_spec(args.plant)
+    opts = plant_options(args)
+    spec = opts.spec
     if args.steps < 1:
         raise UserError(f"--steps must be at least 1, got {args.steps}")
-    setpoints = [parse_tuple(sp, spec.n_y, "set point") for sp in args.setpoint]
-    for sp in setpoints:
-        check_in_range(sp, spec, "set point")
-    y0 = None
-    if args.y0 is not None:
-        y0 = parse_tuple(args.y0, spec.n_y, "--y0")
-        check_in_range(y0, spec, "--y0")
-    gain = None if args.gain_scale is None else parse_tuple(
-        args.gain_scale, spec.n_u if "," in args.gain_scale else 1, "--gain-scale", "input")
-    if gain is not None and any(g <= 0 for g in gain):
-        raise UserError(f"--gain-scale must be positive, got {args.gain_scale}")
-    for name, var in (("--output-noise", args.output_noise), ("--input-noise", args.input_noise)):
-        if var is not None and var < 0:
-            raise UserError(f"{name} is a variance and must be >= 0, got {var:g}")
+    setpoints = setpoints_from_args(args.setpoint, spec)
 
     from neuroctl.trainer.controllers import make_controller
 
@@ -119,9 +76,7 @@ def main(args: argparse.Namespace) -> int:
     runs, trajs = [], []
     for sp in setpoints:
         # A fresh plant per run with the same seed: each run sees the same noise sequence.
-        plant = Plant(spec, seed=args.seed, gain_scale=gain, output_variance=args.output_noise,
-                      input_variance=args.input_noise)
-        traj = run_closed_loop(plant, controller, setpoint_schedule(sp, args.steps, spec.n_y), y0=y0)
+        traj = run_closed_loop(opts.plant(), controller, setpoint_schedule(sp, args.steps, spec.n_y), y0=opts.y0)
         trajs.append(traj)
         runs.append(run_metrics(traj, spec.u_min, spec.u_max, spec.du_max))
     rep = report(spec.name, args.model, args.steps, runs)

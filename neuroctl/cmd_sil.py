@@ -38,17 +38,15 @@ examples:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--plant", required=True, help="shipped plant name (see 'neuroctl plants') or a plant YAML path")
+    from neuroctl.plant_args import add_plant_argument, add_plant_variation_arguments
+
+    add_plant_argument(p)
     p.add_argument("--model", required=True, metavar="PATH.onnx", help="exported model, its manifest beside it")
     p.add_argument("--transport", required=True, choices=("zenoh", "can"), help="how the runtime and plant talk")
     p.add_argument("--setpoint", required=True, nargs="+", metavar="SP",
                    help="one or more constant set points, one run each; MIMO: comma tuple, e.g. 2.5,2")
     p.add_argument("--steps", type=int, default=1000, help="samples per run (default 1000)")
-    p.add_argument("--y0", default=None, metavar="Y", help="start at rest at this output (comma tuple for MIMO)")
-    p.add_argument("--gain-scale", default=None, metavar="G", help="plant gain factor (one, or one per input)")
-    p.add_argument("--output-noise", type=float, default=None, metavar="VAR", help="output noise variance")
-    p.add_argument("--input-noise", type=float, default=None, metavar="VAR", help="input noise variance")
-    p.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
+    add_plant_variation_arguments(p)
     p.add_argument("--plot", metavar="FILE.png", default=None, help="draw every run's output and input")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
 
@@ -58,18 +56,16 @@ def main(args: argparse.Namespace) -> int:
     import signal
     from pathlib import Path
 
-    from neuroctl.cmd_eval import check_in_range, parse_tuple
-    from neuroctl.cmd_sim import plant_from_args
+    from neuroctl.plant_args import plant_options, setpoints_from_args
     from neuroctl.runtime.yamlconf import UserError
     from neuroctl.sim_bridge.closed_loop import format_table, plot_trajectories
     from neuroctl.sim_bridge.sil import run_sil
 
     if args.steps < 1:
         raise UserError(f"--steps must be at least 1, got {args.steps}")
-    spec, _, y0, gain = plant_from_args(args)
-    setpoints = [parse_tuple(sp, spec.n_y, "set point") for sp in args.setpoint]
-    for sp in setpoints:
-        check_in_range(sp, spec, "set point")
+    opts = plant_options(args)
+    spec, y0, gain = opts.spec, opts.y0, opts.gain
+    setpoints = setpoints_from_args(args.setpoint, spec)
     model = Path(args.model)
     if model.suffix != ".onnx" or not model.is_file():
         raise UserError(f"--model {args.model!r}: expected an existing .onnx file with its manifest beside it")

@@ -43,9 +43,10 @@ counters (received, sent, rejected by reason, lost).
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    from neuroctl.plant_args import add_plant_argument, add_plant_variation_arguments
     from neuroctl.transport_args import add_transport_arguments
 
-    p.add_argument("--plant", required=True, help="shipped plant name (see 'neuroctl plants') or a plant YAML path")
+    add_plant_argument(p)
     add_transport_arguments(p)
     timing = p.add_mutually_exclusive_group()
     timing.add_argument("--lockstep", dest="realtime", action="store_false", help="step on each u (default)")
@@ -55,39 +56,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="samples to run (default: 1000 in lockstep, until Ctrl-C in realtime)")
     p.add_argument("--time-scale", type=float, default=1.0, metavar="S",
                    help="realtime: wall seconds per plant second (default 1; 0.01 runs 100x faster)")
-    p.add_argument("--y0", default=None, metavar="Y", help="start at rest at this output (comma tuple for MIMO)")
-    p.add_argument("--gain-scale", default=None, metavar="G", help="plant gain factor (one, or one per input)")
-    p.add_argument("--output-noise", type=float, default=None, metavar="VAR", help="output noise variance")
-    p.add_argument("--input-noise", type=float, default=None, metavar="VAR", help="input noise variance")
-    p.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
+    add_plant_variation_arguments(p)
     p.add_argument("--wait", type=float, default=60.0, metavar="S",
                    help="lockstep: how long to wait for the controller's first input (default 60 s)")
     p.add_argument("--record", default=None, metavar="FILE.npz", help="save the trajectory (y, u, u_rest)")
-
-
-def plant_from_args(args: argparse.Namespace):
-    """The plant description, the Plant and the start output that --plant, --y0, --gain-scale ... ask for."""
-    from neuroctl.cmd_eval import check_in_range, parse_tuple
-    from neuroctl.runtime.plant_spec import load_plant_spec
-    from neuroctl.runtime.yamlconf import UserError
-    from neuroctl.sim_bridge.plant import Plant
-
-    spec = load_plant_spec(args.plant)
-    y0 = None
-    if args.y0 is not None:
-        y0 = parse_tuple(args.y0, spec.n_y, "--y0")
-        check_in_range(y0, spec, "--y0")
-    gain = None
-    if args.gain_scale is not None:
-        gain = parse_tuple(args.gain_scale, spec.n_u if "," in args.gain_scale else 1, "--gain-scale", "input")
-        if any(g <= 0 for g in gain):
-            raise UserError(f"--gain-scale must be positive, got {args.gain_scale}")
-    for name, var in (("--output-noise", args.output_noise), ("--input-noise", args.input_noise)):
-        if var is not None and var < 0:
-            raise UserError(f"{name} is a variance and must be >= 0, got {var:g}")
-    plant = Plant(spec, seed=args.seed, gain_scale=gain, output_variance=args.output_noise,
-                  input_variance=args.input_noise)
-    return spec, plant, y0, gain
 
 
 def main(args: argparse.Namespace) -> int:
@@ -95,6 +67,7 @@ def main(args: argparse.Namespace) -> int:
     import signal
     import threading
 
+    from neuroctl.plant_args import plant_options
     from neuroctl.runtime.yamlconf import UserError
     from neuroctl.sim_bridge.bridge import BridgeError, PlantBridge, save_record
     from neuroctl.transport_args import make_transport
@@ -103,7 +76,8 @@ def main(args: argparse.Namespace) -> int:
         raise UserError(f"--steps must be at least 1, got {args.steps}")
     if not args.time_scale > 0:
         raise UserError(f"--time-scale must be > 0, got {args.time_scale}")
-    spec, plant, y0, _ = plant_from_args(args)
+    opts = plant_options(args)
+    spec, plant, y0 = opts.spec, opts.plant(), opts.y0
     transport = make_transport(args, "plant", spec.n_u, spec.n_y)
 
     stop = threading.Event()

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from neuroctl.runtime.transport.base import Transport
-from neuroctl.sim_bridge.closed_loop import Trajectory
+from neuroctl.sim_bridge.closed_loop import Trajectory, setpoint_schedule
 from neuroctl.sim_bridge.plant import Plant
 
 RETRY_S = 0.2             # re-publish y[k] after this long without u[k]
@@ -68,14 +68,6 @@ def transport_summary(transport: Transport) -> dict:
     return out
 
 
-def _schedule(y_sp, steps: int, n_y: int) -> np.ndarray:
-    """The set points to record beside the trajectory (NaN where the bridge does not know them)."""
-    if y_sp is None:
-        return np.full((steps, n_y), np.nan)
-    sp = np.asarray(y_sp, float)
-    return sp.copy() if sp.ndim == 2 else np.broadcast_to(sp.reshape(-1), (steps, n_y)).copy()
-
-
 class PlantBridge:
     """One copy (batch 1) of ``plant`` behind ``transport`` (role 'plant', opened by the caller)."""
 
@@ -96,7 +88,7 @@ class PlantBridge:
         ys, us = np.empty((steps, plant.n_y)), np.empty((steps, plant.n_u))
         y = plant.reset(y0)[0]
         u_rest = plant.u_rest[0].copy()
-        run = BridgeRun(Trajectory(ys, us, _schedule(y_sp, steps, plant.n_y), u_rest), "lockstep")
+        run = BridgeRun(Trajectory(ys, us, setpoint_schedule(y_sp, steps, plant.n_y), u_rest), "lockstep")
         first_u_at = last_u_at = 0.0
         for k in range(steps):
             t = k * plant.ts  # the same expression as run_closed_loop's, so t is bit-identical
@@ -155,7 +147,7 @@ class PlantBridge:
             k += 1
         n = len(ys)
         traj = Trajectory(np.array(ys).reshape(n, plant.n_y), np.array(us).reshape(n, plant.n_u),
-                          _schedule(y_sp, n, plant.n_y), u_rest)
+                          setpoint_schedule(y_sp, n, plant.n_y), u_rest)
         run = BridgeRun(traj, "realtime", wall_s=last_u_at - first_u_at)
         run.transport = transport_summary(tr)
         return run

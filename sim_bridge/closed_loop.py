@@ -32,7 +32,12 @@ class Trajectory:
 
 
 def setpoint_schedule(setpoint, steps: int, n_y: int) -> np.ndarray:
-    """A constant set point (scalar or n_y values) or an explicit (steps, n_y) array."""
+    """A constant set point (scalar or n_y values) or an explicit (steps, n_y) array, as (steps, n_y).
+
+    ``None`` (not known, e.g. to a plant bridge that only sees y and u) gives NaN.
+    """
+    if setpoint is None:
+        return np.full((steps, n_y), np.nan)
     sp = np.asarray(setpoint, float)
     if sp.ndim == 2:
         if sp.shape != (steps, n_y):

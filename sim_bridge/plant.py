@@ -85,6 +85,17 @@ def discrete_model(spec: PlantSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     return a, b, c
 
 
+def rest_state(A: np.ndarray, B: np.ndarray, u: ArrayLike) -> np.ndarray:
+    """The state at rest under a constant input: x = A x + B u, so x = (I - A)^-1 B u.
+
+    ``u`` is (n_u,) or (batch, n_u); the result has the same leading shape.  The one formula for
+    the simulator, the training environment and the MPC teacher's observer.
+    """
+    u = np.asarray(u, float)
+    i_a = np.eye(len(A)) - A
+    return np.linalg.solve(i_a, B @ u) if u.ndim == 1 else np.linalg.solve(i_a, B @ u.T).T
+
+
 class Plant:
     """``batch`` copies of one plant, stepped together.
 
@@ -139,10 +150,13 @@ class Plant:
         """Put every copy at rest at output ``y0`` (default: the description's) and return y[0]."""
         y0 = self.spec.y0 if y0 is None else y0
         y0 = np.broadcast_to(np.asarray(y0, float), (self.batch, self.n_y))
-        self.u_rest = self.steady_input(y0)
-        # x_ss = (I - A)^-1 B g u_ss for each copy.
-        self.x = np.linalg.solve(np.eye(self.n_x) - self.A, (self.B * self.gain) @ self.u_rest.T).T
+        self.settle(self.steady_input(y0))
         return self.output()
+
+    def settle(self, u_rest: np.ndarray, idx: np.ndarray | slice = slice(None)) -> None:
+        """Put copies ``idx`` (default all) at rest under ``u_rest`` (one row per copy)."""
+        self.u_rest[idx] = u_rest
+        self.x[idx] = rest_state(self.A, self.B * self.gain, u_rest)
 
     def output(self) -> np.ndarray:
         """Measured output of the present state, (batch, n_y), noise included."""
