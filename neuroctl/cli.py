@@ -25,6 +25,7 @@ COMMANDS = [
     ("setpoint", "neuroctl.cmd_setpoint"),
     ("keygen", "neuroctl.cmd_keygen"),
     ("sign", "neuroctl.cmd_sign"),
+    ("router", "neuroctl.cmd_router"),
 ]
 
 EPILOG = """\

@@ -31,9 +31,24 @@ examples:
   neuroctl sil --plant distillation --model exported_models/distillation_ddpg.onnx --transport can \\
       --setpoint 2.5,2 --steps 1000 --plot sil.png
   neuroctl sil --plant siso --model exported_models/siso_ddpg.onnx --transport zenoh --setpoint 5 --gain-scale 1.2
+  neuroctl sil --plant siso --model exported_models/siso_ddpg.onnx --transport can --setpoint 5 --steps 400 \
+      --seed 1 --faults drop=0.2,dup=0.05,reorder=0.05,delay=2,nan=0.02,garbage=0.05,oversize=0.01 --json
+  neuroctl keygen --link link.key && neuroctl sil --plant siso --model exported_models/siso_ddpg.onnx \
+      --transport zenoh --setpoint 5 --faults spoof=0.1 --link-key link.key
+  neuroctl sil --plant siso --model exported_models/siso_ddpg.onnx --transport zenoh --setpoint 5 \
+      --faults stall=20@100 --json
+
+Faults (--faults, a comma list; acting on the frames between the two ends, seeded by --seed so a
+lockstep run with faults is the same run every time; docs/reliability.md has what each does):
+  drop=P reorder=P dup=P nan=P garbage=P oversize=P spoof=P   (P: probability per frame)
+  delay=K   every frame K ticks late          stall=K@STEP  the plant hangs K samples from STEP
+With a stall the runtime runs on a clock of 0.1 s a sample (stale timeout 2 samples) so the hang
+is seen; the report says when the controller fell back and when it answered again.
 
 --json prints eval's object {"plant", "model", "steps", "runs": [...]} plus "transport":
-{"type", "steps_per_s", "republished", "lost", "rejected", "runs": [per-run detail]}.
+{"type", "steps_per_s", "republished", "lost", "rejected", "runs": [per-run detail: both sides'
+counters]} and, with --faults, "faults": {"spec", "seed", "injected": {kind: n},
+"seen_by_receivers": {kind: n}}.
 """
 
 
@@ -47,6 +62,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="one or more constant set points, one run each; MIMO: comma tuple, e.g. 2.5,2")
     p.add_argument("--steps", type=int, default=1000, help="samples per run (default 1000)")
     add_plant_variation_arguments(p)
+    p.add_argument("--faults", default=None, metavar="SPEC",
+                   help="inject faults on the link, e.g. drop=0.2,delay=2,stall=20@100 (see above); seeded by --seed")
+    p.add_argument("--link-key", default=None, metavar="FILE",
+                   help="authenticate every frame with this link key (32 bytes, 'neuroctl keygen --link FILE')")
     p.add_argument("--plot", metavar="FILE.png", default=None, help="draw every run's output and input")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
 
@@ -59,7 +78,8 @@ def main(args: argparse.Namespace) -> int:
     from neuroctl.plant_args import plant_options, setpoints_from_args
     from neuroctl.runtime.yamlconf import UserError
     from neuroctl.sim_bridge.closed_loop import format_table, plot_trajectories
-    from neuroctl.sim_bridge.sil import run_sil
+    from neuroctl.sim_bridge.faults import parse_faults
+    from neuroctl.sim_bridge.sil import LinkOptions, run_sil
 
     if args.steps < 1:
         raise UserError(f"--steps must be at least 1, got {args.steps}")
@@ -70,10 +90,16 @@ def main(args: argparse.Namespace) -> int:
     if model.suffix != ".onnx" or not model.is_file():
         raise UserError(f"--model {args.model!r}: expected an existing .onnx file with its manifest beside it")
 
+    link = LinkOptions(parse_faults(args.faults) if args.faults else None,
+                       Path(args.link_key) if args.link_key else None, args.seed)
+    link.key  # noqa: B018  (read now: a bad key file is one line before anything starts)
+    if link.key_file is not None and args.transport == "can" and max(spec.n_u, spec.n_y) > 3:
+        raise UserError(f"--link-key on CAN: a keyed frame holds 3 values, {spec.name} has n_u={spec.n_u}, "
+                        f"n_y={spec.n_y} (use --transport zenoh)")
     # SIGTERM (e.g. from a test harness) unwinds like Ctrl-C, so the finally blocks stop everything.
     signal.signal(signal.SIGTERM, _raise_interrupt)
     result = run_sil(spec, args.plant, model, args.transport, setpoints, args.steps, y0, gain, seed=args.seed,
-                     output_noise=args.output_noise, input_noise=args.input_noise)
+                     output_noise=args.output_noise, input_noise=args.input_noise, link=link)
     rep, trajs = result.report, result.trajectories
     if args.plot:
         labels = ["SP " + ",".join(f"{v:g}" for v in sp) for sp in setpoints]
@@ -86,6 +112,10 @@ def main(args: argparse.Namespace) -> int:
         t = rep["transport"]
         print(f"transport {t['type']} (lockstep): {', '.join(f'{v:.0f}' for v in t['steps_per_s'])} steps/s; "
               f"y re-published {t['republished']}, messages lost {t['lost']}, rejected {t['rejected']}")
+        if "faults" in rep:
+            f = rep["faults"]
+            print(f"faults {f['spec']} (seed {f['seed']}): injected {f['injected']}; "
+                  f"seen by the receivers {f['seen_by_receivers']}")
         if args.plot:
             print(f"plot: {args.plot}")
     return 0

@@ -36,6 +36,12 @@ examples:
   neuroctl sim --plant distillation --transport can --can-channel can0 --lockstep --steps 2000
   neuroctl sim --plant siso --transport zenoh --connect tcp/192.168.1.10:7447 --mode client --realtime \\
       --gain-scale 1.2 --output-noise 0.01 --seed 3
+  neuroctl sim --plant siso --transport zenoh --prefix neuroctl/siso --link-key link.key --u-limits 0:90
+  neuroctl sim --plant siso --transport zenoh --prefix neuroctl/siso --lockstep --faults drop=0.1,stall=20@100
+
+Every input from the wire is clamped to the plant's input bounds (and --u-limits) before it is
+applied, and each y carries the input really applied (the readback of docs/protocol.md).  A new
+sender of u replaces the current one only as docs/protocol.md says ("Streams and takeover").
 
 At the end it prints one JSON line: steps, steps per second, y re-published, and the transport's
 counters (received, sent, rejected by reason, lost).
@@ -57,9 +63,32 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--time-scale", type=float, default=1.0, metavar="S",
                    help="realtime: wall seconds per plant second (default 1; 0.01 runs 100x faster)")
     add_plant_variation_arguments(p)
+    p.add_argument("--u-limits", default=None, metavar="LO:HI",
+                   help="clamp every input from the wire to [LO, HI] as well as the plant's bounds "
+                        "(comma tuples for several inputs, e.g. 0,0:90,80)")
+    p.add_argument("--faults", default=None, metavar="SPEC",
+                   help="inject faults on the link (drop=P,dup=P,reorder=P,delay=K,nan=P,garbage=P,"
+                        "oversize=P,stall=K@STEP,spoof=P; docs/reliability.md), seeded by --seed")
     p.add_argument("--wait", type=float, default=60.0, metavar="S",
                    help="lockstep: how long to wait for the controller's first input (default 60 s)")
     p.add_argument("--record", default=None, metavar="FILE.npz", help="save the trajectory (y, u, u_rest)")
+
+
+def parse_u_limits(text: str, spec):
+    """``LO:HI`` (comma tuples for MIMO) -> (lo, hi) arrays inside the plant's input bounds."""
+    import numpy as np
+
+    from neuroctl.plant_args import parse_tuple
+    from neuroctl.runtime.yamlconf import UserError
+
+    lo_text, sep, hi_text = text.partition(":")
+    if not sep:
+        raise UserError(f"--u-limits {text!r}: expected LO:HI, e.g. 0:90 (comma tuples for several inputs)")
+    lo = np.array(parse_tuple(lo_text, spec.n_u, "--u-limits low", "input"))
+    hi = np.array(parse_tuple(hi_text, spec.n_u, "--u-limits high", "input"))
+    if np.any(lo >= hi):
+        raise UserError(f"--u-limits {text!r}: each LO must be below its HI")
+    return lo, hi
 
 
 def main(args: argparse.Namespace) -> int:
@@ -78,7 +107,13 @@ def main(args: argparse.Namespace) -> int:
         raise UserError(f"--time-scale must be > 0, got {args.time_scale}")
     opts = plant_options(args)
     spec, plant, y0 = opts.spec, opts.plant(), opts.y0
+    u_limits = parse_u_limits(args.u_limits, spec) if args.u_limits else None
     transport = make_transport(args, "plant", spec.n_u, spec.n_y)
+    injector = None
+    if args.faults:
+        from neuroctl.sim_bridge.faults import FaultInjector, parse_faults
+
+        injector = FaultInjector(parse_faults(args.faults), args.seed, forged_y=spec.y_max, forged_u=spec.u_max)
 
     stop = threading.Event()
     if args.realtime:
@@ -87,7 +122,8 @@ def main(args: argparse.Namespace) -> int:
             signal.signal(sig, lambda *_: stop.set())
     transport.open()
     try:
-        bridge = PlantBridge(plant, transport, first_reply_s=args.wait)
+        bridge = PlantBridge(plant, transport, first_reply_s=args.wait, u_limits=u_limits, faults=injector,
+                             stall_pace_s=spec.ts * args.time_scale)
         if args.realtime:
             run = bridge.run_realtime(args.steps, y0, time_scale=args.time_scale, stop=stop.is_set)
         else:
@@ -100,5 +136,6 @@ def main(args: argparse.Namespace) -> int:
     if args.record:
         save_record(args.record, run, plant_name=spec.name, ts=spec.ts)
     print(json.dumps({"plant": spec.name, "transport": args.transport, **run.summary(),
+                      **({"faults": injector.summary()} if injector is not None else {}),
                       **({"record": args.record} if args.record else {})}))
     return 0

@@ -12,7 +12,7 @@ import argparse
 # deploy-file key -> the option that sets it here (for error messages)
 FLAGS = {"kind": "--transport", "type": "--transport", "prefix": "--prefix", "listen": "--listen",
          "connect": "--connect", "mode": "--mode", "interface": "--can-interface", "channel": "--can-channel",
-         "node_id": "--node-id"}
+         "node_id": "--node-id", "zenoh_config": "--zenoh-config", "auth.key_file": "--link-key"}
 
 
 def add_transport_arguments(p: argparse.ArgumentParser, *, default: str | None = None) -> None:
@@ -26,11 +26,16 @@ def add_transport_arguments(p: argparse.ArgumentParser, *, default: str | None =
                    help="endpoint to listen on, repeatable (default: none)")
     z.add_argument("--mode", choices=("peer", "client"), default="peer",
                    help="Zenoh session mode; 'client' with --connect to a router (default peer)")
+    z.add_argument("--zenoh-config", default=None, metavar="FILE.json5",
+                   help="Zenoh's own settings (TLS, access control) under ours (docs/deploy.md)")
     c = p.add_argument_group("CAN (docs/protocol.md)")
     c.add_argument("--can-interface", choices=("socketcan", "virtual"), default="socketcan",
                    help="python-can interface (default socketcan)")
     c.add_argument("--can-channel", default="can0", help="CAN channel (default can0)")
     c.add_argument("--node-id", type=int, default=0, help="the loop's node id: frame IDs + 16 x node id (default 0)")
+    p.add_argument("--link-key", default=None, metavar="FILE",
+                   help="the loop's link key (32 bytes, 'neuroctl keygen --link FILE'): every frame is "
+                        "authenticated (HMAC-SHA256); the controller's deploy file names the same key")
 
 
 def transport_section(args: argparse.Namespace) -> dict:
@@ -41,8 +46,13 @@ def transport_section(args: argparse.Namespace) -> dict:
             data["connect"] = args.connect
         if args.listen is not None:
             data["listen"] = args.listen
-        return data
-    return {"kind": "can", "interface": args.can_interface, "channel": args.can_channel, "node_id": args.node_id}
+        if getattr(args, "zenoh_config", None):
+            data["zenoh_config"] = args.zenoh_config
+    else:
+        data = {"kind": "can", "interface": args.can_interface, "channel": args.can_channel, "node_id": args.node_id}
+    if getattr(args, "link_key", None):
+        data["auth"] = {"key_file": args.link_key}
+    return data
 
 
 def make_transport(args: argparse.Namespace, role: str, n_u: int, n_y: int):

@@ -199,7 +199,9 @@ def make_transport(cfg: DeployConfig) -> Transport:
     """The controller-role transport the deploy file's ``transport`` section describes (not opened)."""
     from neuroctl.runtime.transport.config import transport_from_config
 
-    return transport_from_config(cfg.transport, "controller", cfg.n_u, cfg.n_y)
+    # A new sender may replace a silent one at once after the stale timeout (on this clock).
+    silence = cfg.fallback.stale_timeout_s * cfg.timing.time_scale
+    return transport_from_config(cfg.transport, "controller", cfg.n_u, cfg.n_y, silence_s=silence)
 
 
 def _relative(base: Path, value: str) -> Path:

@@ -1,21 +1,27 @@
 """The binary payload of one sample (y, u or set point) on Zenoh; layout in docs/protocol.md.
 
-Little-endian, fixed 32-byte frame around ``n`` float64 values::
+Little-endian, version 2: a 32-byte header, the values, a CRC and, on a keyed link, a MAC::
 
-    offset  size  type     field
-    0       2     bytes    magic "NC" (0x4E 0x43)
-    2       1     uint8    version (1)
-    3       1     uint8    kind: 1 = y, 2 = u, 3 = setpoint
-    4       4     uint32   stream: random id the sender picks when it opens
-    8       8     uint64   seq: sequence number within the stream
-    16      8     float64  t: timestamp in seconds
-    24      2     uint16   n: number of values
-    26      2     uint16   flags: 0 (reserved; receivers ignore them)
-    28      8n    float64  values
-    28+8n   4     uint32   CRC-32 (zlib / IEEE 802.3) of bytes [0, 28+8n)
+    offset      size  type     field
+    0           2     bytes    magic "NC" (0x4E 0x43)
+    2           1     uint8    version (2)
+    3           1     uint8    kind: 1 = y, 2 = u, 3 = setpoint
+    4           4     uint32   stream: random id the sender picks when it opens
+    8           8     uint64   seq: sequence number within the stream
+    16          8     float64  t: timestamp in seconds
+    24          2     uint16   n: number of values
+    26          1     uint8    m: number of u_applied values (y only: the input the gateway applied)
+    27          1     uint8    flags: bit 0 = a MAC follows the CRC; other bits 0
+    28          2     uint16   counter: +1 per frame the sender puts on the wire (re-sends included)
+    30          2     uint16   reserved, 0
+    32          8n    float64  values
+    32+8n       8m    float64  u_applied
+    32+8(n+m)   4     uint32   CRC-32 (zlib / IEEE 802.3) of bytes [0, 32+8(n+m))
+    36+8(n+m)   16    bytes    MAC (flag bit 0): HMAC-SHA256(link key, bytes [0, 36+8(n+m)))[:16]
 
 Values are float64 so a lockstep SIL run reproduces the in-process simulation bit for bit.
-The stream id lets a receiver tell a sender that restarted at seq 0 from a stale repeat.
+The stream id lets a receiver tell a sender that restarted at seq 0 from a stale repeat; the
+frame counter shows frames lost, repeated or reordered beneath the samples.
 ``decode`` raises ``WireError`` whose ``reason`` is the counter name the transports use.
 """
 
@@ -27,22 +33,26 @@ import zlib
 from dataclasses import dataclass
 
 import numpy as np
+from neuroctl.runtime.transport.auth import MAC_SIZE, frame_mac, mac_ok
 from neuroctl.runtime.transport.base import Sample
 
 MAGIC = b"NC"
-VERSION = 1
+VERSION = 2
 KIND_CODES = {"y": 1, "u": 2, "setpoint": 3}
 KIND_NAMES = {code: name for name, code in KIND_CODES.items()}
 MAX_VALUES = 1024  # far more than any plant here; bounds the allocation a bad frame can ask for
+FLAG_MAC = 0x01
+COUNTER_MODULUS = 2**16
 
-_HEADER = struct.Struct("<2sBBIQdHH")
+_HEADER = struct.Struct("<2sBBIQdHBBHH")
 _CRC = struct.Struct("<I")
-HEADER_SIZE = _HEADER.size  # 28
+HEADER_SIZE = _HEADER.size  # 32
 CRC_SIZE = _CRC.size        # 4
+MIN_SIZE = HEADER_SIZE + CRC_SIZE
 
 
-def frame_size(n: int) -> int:
-    return HEADER_SIZE + 8 * n + CRC_SIZE
+def frame_size(n: int, m: int = 0, mac: bool = False) -> int:
+    return HEADER_SIZE + 8 * (n + m) + CRC_SIZE + (MAC_SIZE if mac else 0)
 
 
 class WireError(ValueError):
@@ -56,51 +66,79 @@ class WireError(ValueError):
 @dataclass
 class WireSample(Sample):
     stream: int = 0
+    counter: int = 0
 
 
-def pack_raw(kind_code: int, stream: int, seq: int, t: float, values, *, version: int = VERSION,
-             flags: int = 0, magic: bytes = MAGIC) -> bytes:
-    """Build a frame without any check: for ``encode`` and for tests that need bad frames."""
+def pack_raw(kind_code: int, stream: int, seq: int, t: float, values, *, u_applied=(), counter: int = 0,
+             key: bytes | None = None, version: int = VERSION, flags: int = 0, magic: bytes = MAGIC) -> bytes:
+    """Build a frame without any check: for ``encode`` and for tests and fault injection."""
     vals = np.ascontiguousarray(values, dtype="<f8").reshape(-1)
-    body = _HEADER.pack(magic, version, kind_code, stream, seq, t, vals.size, flags) + vals.tobytes()
-    return body + _CRC.pack(zlib.crc32(body))
+    applied = np.ascontiguousarray(u_applied, dtype="<f8").reshape(-1)
+    flags |= FLAG_MAC if key is not None else 0
+    body = (_HEADER.pack(magic, version, kind_code, stream, seq, t, vals.size, applied.size, flags,
+                         counter % COUNTER_MODULUS, 0) + vals.tobytes() + applied.tobytes())
+    body += _CRC.pack(zlib.crc32(body))
+    return body + frame_mac(key, body) if key is not None else body
 
 
-def encode(kind: str, seq: int, t: float, values, stream: int = 0) -> bytes:
+def encode(kind: str, seq: int, t: float, values, stream: int = 0, *, counter: int = 0, u_applied=None,
+           key: bytes | None = None) -> bytes:
     """The frame of one sample; a non-finite value is a bug of the sender, so it raises."""
     if kind not in KIND_CODES:
         raise ValueError(f"kind must be one of {tuple(KIND_CODES)}, got {kind!r}")
     vals = np.asarray(values, dtype=float).reshape(-1)
+    applied = np.asarray(() if u_applied is None else u_applied, dtype=float).reshape(-1)
     if not 1 <= vals.size <= MAX_VALUES:
         raise ValueError(f"a sample carries 1..{MAX_VALUES} values, got {vals.size}")
-    if not (np.all(np.isfinite(vals)) and math.isfinite(t)):
-        raise ValueError(f"refusing to send non-finite {kind}: t={t}, values={vals.tolist()}")
+    if applied.size and kind != "y":
+        raise ValueError(f"only y frames carry u_applied, not {kind}")
+    if applied.size > 255:
+        raise ValueError(f"u_applied carries at most 255 values, got {applied.size}")
+    if not (np.all(np.isfinite(vals)) and np.all(np.isfinite(applied)) and math.isfinite(t)):
+        raise ValueError(f"refusing to send non-finite {kind}: t={t}, values={vals.tolist()}, "
+                         f"u_applied={applied.tolist()}")
     if not (0 <= seq < 2**64 and 0 <= stream < 2**32):
         raise ValueError(f"seq must fit uint64 and stream uint32, got seq={seq}, stream={stream}")
-    return pack_raw(KIND_CODES[kind], stream, seq, t, vals)
+    return pack_raw(KIND_CODES[kind], stream, seq, t, vals, u_applied=applied, counter=counter, key=key)
 
 
-def decode(data: bytes) -> WireSample:
-    """Parse and check one frame; any defect raises ``WireError`` (never another exception)."""
+def decode(data: bytes, key: bytes | None = None) -> WireSample:
+    """Parse and check one frame; any defect raises ``WireError`` (never another exception).
+
+    With ``key`` a frame must carry a valid MAC; without one, a frame that carries a MAC is
+    refused too (the two ends disagree about the link key: better loud than half-checked).
+    """
     size = len(data)
-    if size < HEADER_SIZE + CRC_SIZE:
-        raise WireError("bad_length", f"{size} bytes, shorter than the {HEADER_SIZE + CRC_SIZE}-byte minimum")
-    magic, version, kind_code, stream, seq, t, n, _flags = _HEADER.unpack_from(data)
+    if size < MIN_SIZE:
+        raise WireError("bad_length", f"{size} bytes, shorter than the {MIN_SIZE}-byte minimum")
+    magic, version, kind_code, stream, seq, t, n, m, flags, counter, _ = _HEADER.unpack_from(data)
     if magic != MAGIC:
         raise WireError("bad_magic", f"starts with {magic!r}, not {MAGIC!r}")
     if version != VERSION:
-        raise WireError("bad_version", f"version {version}, this receiver speaks {VERSION}")
-    if size != frame_size(n):
-        raise WireError("bad_length", f"{size} bytes, but n={n} values need {frame_size(n)}")
-    (crc,) = _CRC.unpack_from(data, size - CRC_SIZE)
-    if crc != zlib.crc32(memoryview(data)[: size - CRC_SIZE]):
+        old = " (version 1: no frame counter, MAC or readback; update the sender)" if version == 1 else ""
+        raise WireError("bad_version", f"version {version}{old}, this receiver speaks {VERSION}")
+    has_mac = bool(flags & FLAG_MAC)
+    if size != frame_size(n, m, has_mac):
+        raise WireError("bad_length", f"{size} bytes, but n={n}, m={m} values need {frame_size(n, m, has_mac)}")
+    end = size - (MAC_SIZE if has_mac else 0)
+    (crc,) = _CRC.unpack_from(data, end - CRC_SIZE)
+    if crc != zlib.crc32(memoryview(data)[: end - CRC_SIZE]):
         raise WireError("bad_crc", "CRC-32 does not match the frame")
+    if key is not None and not has_mac:
+        raise WireError("bad_mac", "no MAC, and this link requires one (transport.auth.key_file)")
+    if key is None and has_mac:
+        raise WireError("bad_mac", "the frame carries a MAC, but this receiver has no link key")
+    if key is not None and not mac_ok(key, memoryview(data)[:end], memoryview(data)[end:]):
+        raise WireError("bad_mac", "the MAC does not match (another key, or a forged frame)")
     kind = KIND_NAMES.get(kind_code)
     if kind is None:
         raise WireError("bad_kind", f"kind code {kind_code}, known: {KIND_NAMES}")
     if n < 1:
         raise WireError("bad_length", "a sample must carry at least one value")
+    if m and kind != "y":
+        raise WireError("bad_length", f"a {kind} frame carries no u_applied, got m={m}")
     values = np.frombuffer(data, dtype="<f8", count=n, offset=HEADER_SIZE).astype(float)
-    if not (math.isfinite(t) and np.all(np.isfinite(values))):
+    applied = np.frombuffer(data, dtype="<f8", count=m, offset=HEADER_SIZE + 8 * n).astype(float) if m else None
+    if not (math.isfinite(t) and np.all(np.isfinite(values)) and (applied is None or np.all(np.isfinite(applied)))):
         raise WireError("non_finite", f"t={t}, values={values.tolist()}")
-    return WireSample(kind=kind, seq=seq, t=t, values=values, stream=stream)
+    return WireSample(kind=kind, seq=seq, t=t, values=values, u_applied=applied, stream=stream, counter=counter)

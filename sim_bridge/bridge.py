@@ -11,6 +11,15 @@ u, so the runtime cannot tell it from a plant.  Two ways of stepping:
   the latest u received (the resting input until the first one): a plant that does not wait.
 
 Sample convention as in ``sim_bridge.plant``: y[k] is read at k, u[k] applied over [k, k+1).
+
+Like a real gateway it applies an input only within the plant's input bounds (and the tighter
+``u_limits`` if given): an input from the wire is clamped there, and every y carries the input
+really applied when it was read (``u_applied``, the actuator readback; docs/protocol.md).  The
+transport's sequence rules (no one-frame takeover) guard the u it accepts.
+
+Faults (``sim_bridge.faults``): a ``FaultInjector`` on the transport acts on the frames; its
+``stall`` makes the gateway hang for K samples: no y goes out, the process plant moves on with
+the input held, paced at ``stall_pace_s`` wall seconds a sample so the controller's clock sees it.
 """
 
 from __future__ import annotations
@@ -22,6 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from neuroctl.runtime.transport.base import Transport
 from neuroctl.sim_bridge.closed_loop import Trajectory, setpoint_schedule
+from neuroctl.sim_bridge.faults import FaultInjector
 from neuroctl.sim_bridge.plant import Plant
 
 RETRY_S = 0.2             # re-publish y[k] after this long without u[k]
@@ -43,6 +53,8 @@ class BridgeRun:
     stray_u: int = 0           # accepted u whose seq was not the one awaited (a late reply)
     wall_s: float = 0.0        # from the first u received to the last
     transport: dict = field(default_factory=dict)
+    clamped: int = 0           # inputs from the wire outside the plant's bounds or u_limits, clamped
+    stall: dict | None = None  # when the gateway hung (wall clock), see PlantBridge
 
     @property
     def steps(self) -> int:
@@ -53,9 +65,12 @@ class BridgeRun:
         return (self.steps - 1) / self.wall_s if self.wall_s > 0 and self.steps > 1 else 0.0
 
     def summary(self) -> dict:
-        return {"mode": self.mode, "steps": self.steps, "steps_per_s": round(self.steps_per_s, 1),
-                "wall_s": round(self.wall_s, 4), "republished_y": self.republished, "stray_u": self.stray_u,
-                **self.transport}
+        out = {"mode": self.mode, "steps": self.steps, "steps_per_s": round(self.steps_per_s, 1),
+               "wall_s": round(self.wall_s, 4), "republished_y": self.republished, "stray_u": self.stray_u,
+               "clamped_u": self.clamped, **self.transport}
+        if self.stall is not None:
+            out["stall"] = {k: v for k, v in self.stall.items() if not k.endswith("_wall")}
+        return out
 
 
 def transport_summary(transport: Transport) -> dict:
@@ -73,7 +88,8 @@ class PlantBridge:
 
     def __init__(self, plant: Plant, transport: Transport, *, retry_s: float = RETRY_S,
                  first_reply_s: float = FIRST_REPLY_S, step_reply_s: float = STEP_REPLY_S,
-                 should_stop: Callable[[], bool] | None = None) -> None:
+                 should_stop: Callable[[], bool] | None = None, u_limits: tuple | None = None,
+                 faults: FaultInjector | None = None, stall_pace_s: float | None = None) -> None:
         if plant.batch != 1:
             raise ValueError(f"the bridge steps one plant copy, got batch {plant.batch}")
         if transport.role != "plant":
@@ -82,6 +98,34 @@ class PlantBridge:
         self.retry_s, self.first_reply_s, self.step_reply_s = retry_s, first_reply_s, step_reply_s
         # Polled while waiting, e.g. "the controller process has exited": fail fast, not at a timeout.
         self.should_stop = should_stop or (lambda: False)
+        lo, hi = plant.u_min, plant.u_max
+        if u_limits is not None:
+            lo, hi = np.maximum(lo, u_limits[0]), np.minimum(hi, u_limits[1])
+        self.u_lo, self.u_hi = np.asarray(lo, float), np.asarray(hi, float)
+        self.faults = faults
+        if faults is not None:
+            faults.attach(transport)
+        self.stall_pace_s = plant.ts if stall_pace_s is None else stall_pace_s
+
+    def _applied(self, u, run: BridgeRun) -> np.ndarray:
+        """The input the actuator takes: within the plant's bounds and ``u_limits``."""
+        u = np.asarray(u, float)
+        clamped = np.minimum(np.maximum(u, self.u_lo), self.u_hi)
+        if not np.array_equal(clamped, u):
+            run.clamped += 1
+        return clamped
+
+    def _stalled(self, k: int) -> bool:
+        return self.faults is not None and self.faults.stalled(k)
+
+    def _hang(self, k: int, run: BridgeRun) -> None:
+        """One sample of a hung gateway: nothing sent, the wall clock runs on."""
+        if run.stall is None:
+            run.stall = {"from": k, "samples": 0, "start_wall": time.monotonic()}
+        run.stall["samples"] += 1
+        self.faults.count("stall")
+        time.sleep(self.stall_pace_s)
+        run.stall["end_wall"] = time.monotonic()
 
     def run_lockstep(self, steps: int, y0=None, y_sp=None) -> BridgeRun:
         plant, tr = self.plant, self.transport
@@ -89,10 +133,16 @@ class PlantBridge:
         y = plant.reset(y0)[0]
         u_rest = plant.u_rest[0].copy()
         run = BridgeRun(Trajectory(ys, us, setpoint_schedule(y_sp, steps, plant.n_y), u_rest), "lockstep")
+        u_held = u_rest.copy()
         first_u_at = last_u_at = 0.0
         for k in range(steps):
+            if self._stalled(k):
+                self._hang(k, run)
+                ys[k], us[k] = y, u_held
+                y = plant.step(u_held)[0]
+                continue
             t = k * plant.ts  # the same expression as run_closed_loop's, so t is bit-identical
-            tr.send("y", k, t, y)
+            tr.send("y", k, t, y, u_held)
             give_up = time.monotonic() + (self.first_reply_s if k == 0 else self.step_reply_s)
             while True:
                 sample = tr.recv(self.retry_s)
@@ -106,13 +156,21 @@ class PlantBridge:
                     raise BridgeError(f"no input u[{k}] from the controller within "
                                       f"{self.first_reply_s if k == 0 else self.step_reply_s:g} s")
                 if sample is None:
-                    tr.send("y", k, t, y)
+                    tr.send("y", k, t, y, u_held)
                     run.republished += 1
             last_u_at = time.perf_counter()
             if k == 0:
                 first_u_at = last_u_at
+                if self.faults is not None:
+                    self.faults.arm()  # the link is up: from here on every fault meets a listener
+            if run.stall is not None and "resumed_at" not in run.stall:
+                run.stall["resumed_at"] = k  # the first sample answered after the hang
+                run.stall["answered_wall"] = time.monotonic()
+            # The trajectory keeps the input as received (so a controller's bound violation stays
+            # visible to the scoring); the plant gets it clamped, and the readback says so.
+            u_held = self._applied(sample.values, run)
             ys[k], us[k] = y, sample.values
-            y = plant.step(sample.values)[0]
+            y = plant.step(u_held)[0]
         run.wall_s = last_u_at - first_u_at
         run.transport = transport_summary(tr)
         return run
@@ -131,24 +189,30 @@ class PlantBridge:
         first_u_at = last_u_at = 0.0
         start = time.monotonic()
         k = 0
+        run = BridgeRun(Trajectory(np.empty((0, plant.n_y)), np.empty((0, plant.n_u)), np.empty((0, plant.n_y)),
+                                   u_rest), "realtime")
         while (steps is None or k < steps) and not stop() and not self.should_stop():
-            tr.send("y", k, time.time(), y)
+            hung = self._stalled(k)
+            if not hung:
+                tr.send("y", k, time.time(), y, u)
             tick = start + (k + 1) * period
             while (remaining := tick - time.monotonic()) > 0:
                 sample = tr.recv(min(remaining, 0.05))
-                if sample is not None and sample.kind == "u":
-                    u = sample.values  # the transport already refused older or repeated ones
+                if sample is not None and sample.kind == "u" and not hung:
+                    u = self._applied(sample.values, run)  # the transport refused older or repeated ones
                     last_u_at = time.perf_counter()
                     if not got_first:
                         got_first, first_u_at = True, last_u_at
+                        if self.faults is not None:
+                            self.faults.arm()
             ys.append(y)
             us.append(u.copy())
             y = plant.step(u)[0]
             k += 1
         n = len(ys)
-        traj = Trajectory(np.array(ys).reshape(n, plant.n_y), np.array(us).reshape(n, plant.n_u),
-                          setpoint_schedule(y_sp, n, plant.n_y), u_rest)
-        run = BridgeRun(traj, "realtime", wall_s=last_u_at - first_u_at)
+        run.trajectory = Trajectory(np.array(ys).reshape(n, plant.n_y), np.array(us).reshape(n, plant.n_u),
+                                    setpoint_schedule(y_sp, n, plant.n_y), u_rest)
+        run.wall_s = last_u_at - first_u_at
         run.transport = transport_summary(tr)
         return run
 

@@ -12,6 +12,28 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 PORT_ATTEMPTS = 3
+FAULT_RETRY_S = 0.005  # with faults on the wire the bridge asks again soon: a drop costs 5 ms, not 200
+STALL_PACE_S = 0.1     # wall seconds per hung sample (the runtime's receive wait is 50 ms)
+STALL_STALE_SAMPLES = 2  # the stall runs' stale timeout, in samples
+
+
+@dataclass
+class LinkOptions:
+    """What sits on the link: injected faults (``sim_bridge.faults``) and the link key file."""
+
+    faults: object = None           # a FaultSpec, or None
+    key_file: Path | None = None
+    seed: int = 0
+
+    @property
+    def key(self) -> bytes | None:
+        from neuroctl.runtime.transport.auth import load_link_key
+
+        return None if self.key_file is None else load_link_key(self.key_file, "--link-key")
+
+    @property
+    def stall(self) -> bool:
+        return self.faults is not None and self.faults.stall is not None
 
 
 @dataclass
@@ -24,13 +46,14 @@ class SilResult:
 
 def run_sil(spec, plant_arg: str, model: Path, transport: str, setpoints: list[list[float]], steps: int, y0,
             gain, *, seed: int = 0, output_noise: float | None = None,
-            input_noise: float | None = None) -> SilResult:
+            input_noise: float | None = None, link: LinkOptions | None = None) -> SilResult:
     """One lockstep run per set point through the runtime and the bridge, scored like ``eval``."""
     import tempfile
 
     from neuroctl.sim_bridge.closed_loop import report, run_metrics
     from neuroctl.sim_bridge.plant import Plant
 
+    link = link or LinkOptions(seed=seed)
     runs, trajs, details = [], [], []
     with tempfile.TemporaryDirectory(prefix="neuroctl-sil-") as tmp:
         def new_plant() -> Plant:
@@ -39,14 +62,60 @@ def run_sil(spec, plant_arg: str, model: Path, transport: str, setpoints: list[l
                          input_variance=input_noise)
 
         for i, sp in enumerate(setpoints):
-            deploy = _deploy_data(model, plant_arg, spec, sp, _resting_input(spec, gain, y0))
+            deploy = _deploy_data(model, plant_arg, spec, sp, _resting_input(spec, gain, y0), link)
             run_one = _run_zenoh if transport == "zenoh" else _run_can
-            run, controller_side = run_one(Path(tmp), i, deploy, new_plant, spec, steps, y0, sp)
+            run, controller_side, injector, watch = run_one(Path(tmp), i, deploy, new_plant, spec, steps, y0, sp, link)
             trajs.append(run.trajectory)
             runs.append(run_metrics(run.trajectory, spec.u_min, spec.u_max, spec.du_max))
-            details.append({"setpoint": sp, "plant_side": run.summary(), "controller_side": controller_side})
-    rep = report(spec.name, str(model), steps, runs, transport=_transport_figures(transport, details))
+            detail = {"setpoint": sp, "plant_side": run.summary(), "controller_side": controller_side}
+            if injector is not None:
+                detail["faults"] = _faults_detail(injector, run, controller_side, watch)
+            details.append(detail)
+    extra = {"transport": _transport_figures(transport, details)}
+    if link.faults is not None:
+        extra["faults"] = _faults_total(link, details)
+    rep = report(spec.name, str(model), steps, runs, **extra)
     return SilResult(rep, trajs)
+
+
+def _faults_detail(injector, run, controller_side: dict, watch) -> dict:
+    from neuroctl.sim_bridge.faults import seen_by_receivers
+
+    out = injector.summary()
+    out["seen_by_receivers"] = seen_by_receivers([run.transport, controller_side])
+    if run.stall is not None:
+        out["stall"] = _stall_timing(run.stall, watch)
+    return out
+
+
+def _stall_timing(stall: dict, watch) -> dict:
+    """When the controller flagged the hang (its status records) and when it answered again."""
+    pace = STALL_PACE_S
+    out = {"from": stall["from"], "samples": stall["samples"], "resumed_at": stall.get("resumed_at")}
+    entered = next((t for t, stale in watch.events if stale and t >= stall["start_wall"]), None)
+    out["fallback_entered_after_samples"] = None if entered is None else round((entered - stall["start_wall"]) / pace,
+                                                                               2)
+    left = next((t for t, stale in watch.events if not stale and entered is not None and t > entered), None)
+    out["fallback_left_after_samples"] = None if left is None else round(max(0.0, left - stall["end_wall"]) / pace,
+                                                                         2)
+    if "answered_wall" in stall:
+        out["model_answered_after_samples"] = round((stall["answered_wall"] - stall["end_wall"]) / pace, 2)
+    return out
+
+
+def _faults_total(link: LinkOptions, details: list[dict]) -> dict:
+    injected: dict[str, int] = {}
+    seen: dict[str, int] = {}
+    for d in details:
+        f = d.get("faults") or {}
+        for k, v in f.get("injected", {}).items():
+            injected[k] = injected.get(k, 0) + v
+        for k, v in f.get("seen_by_receivers", {}).items():
+            seen[k] = seen.get(k, 0) + v
+    out = {"spec": link.faults.text, "seed": link.seed, "injected": dict(sorted(injected.items())),
+           "seen_by_receivers": {k: seen[k] for k in sorted(seen) if k in injected},
+           "link_key": link.key_file is not None}
+    return out
 
 
 def _resting_input(spec, gain, y0) -> list[float]:
@@ -59,11 +128,16 @@ def _resting_input(spec, gain, y0) -> list[float]:
     return probe.u_rest[0].tolist()
 
 
-def _deploy_data(model, plant_arg: str, spec, setpoint: list[float], initial_u: list[float]) -> dict:
-    """A deploy file for the runtime: lockstep, set point in force from the start, resting input."""
+def _deploy_data(model, plant_arg: str, spec, setpoint: list[float], initial_u: list[float],
+                 link: LinkOptions) -> dict:
+    """A deploy file for the runtime: lockstep, set point in force from the start, resting input.
+
+    With a stall the runtime's clock must mean something: one sample is STALL_PACE_S wall seconds,
+    the stale timeout two samples, and a status record goes out four times a sample.
+    """
     from neuroctl.runtime.plant_spec import resolve_plant_path
 
-    return {
+    data = {
         "model": str(model.resolve()),
         "plant": str(resolve_plant_path(plant_arg).resolve()),
         "setpoint": {"initial": list(setpoint)},
@@ -71,6 +145,70 @@ def _deploy_data(model, plant_arg: str, spec, setpoint: list[float], initial_u: 
         "initial_u": list(initial_u),
         "status": {"period_s": 0},
     }
+    if link.stall:
+        data["timing"]["time_scale"] = STALL_PACE_S / spec.ts
+        data["fallback"] = {"mode": "hold", "stale_timeout_s": STALL_STALE_SAMPLES * spec.ts}
+        data["status"] = {"period_s": spec.ts / 4}
+    return data
+
+
+def _transport_extra(link: LinkOptions) -> dict:
+    return {} if link.key_file is None else {"auth": {"key_file": str(Path(link.key_file).resolve())}}
+
+
+def _bridge(plant, transport, spec, link: LinkOptions, should_stop):
+    """The plant bridge with the link's faults on its transport; (bridge, injector or None)."""
+    import numpy as np
+    from neuroctl.sim_bridge.bridge import RETRY_S, PlantBridge
+    from neuroctl.sim_bridge.faults import FaultInjector
+
+    injector = None
+    if link.faults is not None:
+        injector = FaultInjector(link.faults, link.seed, forged_y=np.asarray(spec.y_max, float),
+                                 forged_u=np.asarray(spec.u_max, float))
+    retry = FAULT_RETRY_S if link.faults is not None and link.faults.on_wire else RETRY_S
+    bridge = PlantBridge(plant, transport, should_stop=should_stop, retry_s=retry, faults=injector,
+                         stall_pace_s=STALL_PACE_S)
+    return bridge, injector
+
+
+class _StatusWatch:
+    """An operator transport on a thread, noting (wall time, stale) of every status record."""
+
+    def __init__(self, transport) -> None:
+        import threading
+
+        self.transport, self.events = transport, []
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True, name="neuroctl-sil-status")
+
+    def __enter__(self):
+        self.transport.open()
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._stop.set()
+        self._thread.join(5)
+        self.transport.close()
+
+    def _run(self) -> None:
+        import time
+
+        while not self._stop.is_set():
+            record = self.transport.recv_status(0.05)
+            if record is not None:
+                self.events.append((time.monotonic(), bool(record.get("stale"))))
+
+
+class _NoWatch:
+    events: list = []
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        pass
 
 
 def _check_resting_input(run, deploy: dict) -> None:
@@ -83,17 +221,17 @@ class _PortTaken(Exception):
     """The free port we picked was taken before the runtime could listen on it: pick another."""
 
 
-def _run_zenoh(tmp, i: int, deploy: dict, new_plant, spec, steps: int, y0, sp):
+def _run_zenoh(tmp, i: int, deploy: dict, new_plant, spec, steps: int, y0, sp, link: LinkOptions):
     """The runtime as a child process listening on a free loopback port; the bridge connects to it."""
     for _ in range(PORT_ATTEMPTS - 1):
         try:
-            return _run_zenoh_once(tmp, i, deploy, new_plant(), spec, steps, y0, sp)
+            return _run_zenoh_once(tmp, i, deploy, new_plant(), spec, steps, y0, sp, link)
         except _PortTaken:
             continue
-    return _run_zenoh_once(tmp, i, deploy, new_plant(), spec, steps, y0, sp)
+    return _run_zenoh_once(tmp, i, deploy, new_plant(), spec, steps, y0, sp, link)
 
 
-def _run_zenoh_once(tmp, i: int, deploy: dict, plant, spec, steps: int, y0, sp):
+def _run_zenoh_once(tmp, i: int, deploy: dict, plant, spec, steps: int, y0, sp, link: LinkOptions):
     import os
     import subprocess
     import sys
@@ -101,11 +239,12 @@ def _run_zenoh_once(tmp, i: int, deploy: dict, plant, spec, steps: int, y0, sp):
     import yaml
     from neuroctl.runtime.transport.zenoh_transport import ZenohTransport
     from neuroctl.runtime.yamlconf import UserError
-    from neuroctl.sim_bridge.bridge import BridgeError, PlantBridge
+    from neuroctl.sim_bridge.bridge import BridgeError
 
     endpoint = f"tcp/127.0.0.1:{_free_port()}"
     prefix = f"neuroctl/sil/{os.getpid()}-{i}"
-    deploy = {**deploy, "transport": {"kind": "zenoh", "prefix": prefix, "listen": [endpoint]}}
+    deploy = {**deploy, "transport": {"kind": "zenoh", "prefix": prefix, "listen": [endpoint],
+                                      **_transport_extra(link)}}
     config = tmp / f"deploy_{i}.yaml"
     config.write_text(yaml.safe_dump(deploy, sort_keys=False))
     _validate(deploy, config)
@@ -115,12 +254,16 @@ def _run_zenoh_once(tmp, i: int, deploy: dict, plant, spec, steps: int, y0, sp):
         proc = subprocess.Popen([sys.executable, "-m", "neuroctl", "run", "--config", str(config)],
                                 stdout=out, stderr=err, stdin=subprocess.DEVNULL, env=env,
                                 preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None)
+    key = link.key
+    watch = _StatusWatch(ZenohTransport("operator", prefix, spec.n_u, spec.n_y, connect=[endpoint], key=key)) \
+        if link.stall else _NoWatch()
     try:
-        transport = ZenohTransport("plant", prefix, spec.n_u, spec.n_y, connect=[endpoint])
+        transport = ZenohTransport("plant", prefix, spec.n_u, spec.n_y, connect=[endpoint], key=key)
         transport.open()
         try:
-            bridge = PlantBridge(plant, transport, should_stop=lambda: proc.poll() is not None)
-            run = bridge.run_lockstep(steps, y0, y_sp=sp)
+            bridge, injector = _bridge(plant, transport, spec, link, lambda: proc.poll() is not None)
+            with watch:
+                run = bridge.run_lockstep(steps, y0, y_sp=sp)
         except BridgeError as exc:
             if proc.poll() is not None:
                 why = _last_line(err_path)
@@ -133,10 +276,10 @@ def _run_zenoh_once(tmp, i: int, deploy: dict, plant, spec, steps: int, y0, sp):
     finally:
         _stop_process(proc)
     _check_resting_input(run, deploy)
-    return run, _controller_side(_last_json(out_path))
+    return run, _controller_side(_last_json(out_path)), injector, watch
 
 
-def _run_can(tmp, i: int, deploy: dict, new_plant, spec, steps: int, y0, sp):
+def _run_can(tmp, i: int, deploy: dict, new_plant, spec, steps: int, y0, sp, link: LinkOptions):
     """The runtime's loop in a thread and the bridge here, on one in-process python-can virtual bus."""
     plant = new_plant()
     import os
@@ -145,10 +288,11 @@ def _run_can(tmp, i: int, deploy: dict, new_plant, spec, steps: int, y0, sp):
     from neuroctl.runtime.loop import build_loop
     from neuroctl.runtime.transport.can_transport import CanTransport
     from neuroctl.runtime.yamlconf import UserError
-    from neuroctl.sim_bridge.bridge import BridgeError, PlantBridge
+    from neuroctl.sim_bridge.bridge import BridgeError
 
     channel = f"neuroctl-sil-{os.getpid()}-{i}"
-    deploy = {**deploy, "transport": {"kind": "can", "interface": "virtual", "channel": channel}}
+    deploy = {**deploy, "transport": {"kind": "can", "interface": "virtual", "channel": channel,
+                                      **_transport_extra(link)}}
     cfg = _validate(deploy, tmp / f"deploy_{i}.yaml")
     loop = build_loop(cfg)
     stop = threading.Event()
@@ -162,12 +306,16 @@ def _run_can(tmp, i: int, deploy: dict, new_plant, spec, steps: int, y0, sp):
 
     thread = threading.Thread(target=runtime, name="neuroctl-runtime", daemon=True)
     thread.start()
+    key = link.key
+    watch = _StatusWatch(CanTransport("operator", spec.n_u, spec.n_y, interface="virtual", channel=channel,
+                                      key=key)) if link.stall else _NoWatch()
     try:
-        transport = CanTransport("plant", spec.n_u, spec.n_y, interface="virtual", channel=channel)
+        transport = CanTransport("plant", spec.n_u, spec.n_y, interface="virtual", channel=channel, key=key)
         transport.open()
         try:
-            bridge = PlantBridge(plant, transport, should_stop=lambda: not thread.is_alive())
-            run = bridge.run_lockstep(steps, y0, y_sp=sp)
+            bridge, injector = _bridge(plant, transport, spec, link, lambda: not thread.is_alive())
+            with watch:
+                run = bridge.run_lockstep(steps, y0, y_sp=sp)
         except BridgeError as exc:
             if "error" in result:
                 raise UserError(f"the runtime stopped before the run ended: {result['error']!r}") from None
@@ -181,8 +329,8 @@ def _run_can(tmp, i: int, deploy: dict, new_plant, spec, steps: int, y0, sp):
     if "error" in result:
         raise result["error"]
     status = dict(result.get("status") or {})
-    link = getattr(loop.transport, "link", None)
-    return run, _controller_side(status, link.as_dict() if link is not None else None)
+    stats = getattr(loop.transport, "link", None)
+    return run, _controller_side(status, stats.as_dict() if stats is not None else None), injector, watch
 
 
 def _validate(deploy: dict, path):

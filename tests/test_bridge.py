@@ -39,12 +39,12 @@ class LoseOneZenohU(ZenohTransport):
 
     lost = False
 
-    def send(self, kind, seq, t, values):
+    def send(self, kind, seq, t, values, u_applied=None):
         if kind == "u" and seq == 3 and not self.lost:
             self.lost = True
             self._reply.remember(seq, t, values)  # what send() remembers; the put never happens
             return
-        super().send(kind, seq, t, values)
+        super().send(kind, seq, t, values, u_applied)
 
 
 class LoseOneCanU(CanTransport):
@@ -52,16 +52,11 @@ class LoseOneCanU(CanTransport):
 
     lost = False
 
-    def _send_frame(self, layout, signals):
-        if layout is self._layouts["u"] and signals["Seq"] == 3 and not self.lost:
+    def _put(self, frame_id, data):
+        if frame_id == self.frame_id("u") and self.codec().peek(data)[1] == 3 and not self.lost:
             self.lost = True
-            real, self._bus.send = self._bus.send, lambda *a, **k: None
-            try:
-                super()._send_frame(layout, signals)
-            finally:
-                self._bus.send = real
-            return
-        super()._send_frame(layout, signals)
+            return True  # "sent": the frame and its counter are spent, the bus never saw it
+        return super()._put(frame_id, data)
 
 
 def serve(transport, controller, u_rest, y_sp, stop: threading.Event) -> None:

@@ -1,14 +1,17 @@
 """CAN FD transport on python-can's in-process 'virtual' bus, frames checked against the DBC."""
 
+import hashlib
+import hmac
 import itertools
 import math
 import struct
+import zlib
 
 import can
 import cantools
 import numpy as np
 import pytest
-from neuroctl.runtime.transport.can_transport import DBC_PATH, CanTransport, dbc_for_node, frame_crc
+from neuroctl.runtime.transport.can_transport import DBC_PATH, CanTransport, dbc_for_node, frame_crc, pack_sample
 
 _channels = itertools.count()
 
@@ -35,7 +38,7 @@ def bus_pair():
 
 
 def frame(db, name: str, *, counter: int, seq: int, values, t: float = 0.0, stream: int = 77,
-          frame_id: int | None = None) -> can.Message:
+          frame_id: int | None = None, applied=()) -> can.Message:
     """Build a frame the way a third-party gateway would: cantools from the DBC, then the CRC.
 
     ``frame_id`` sends it on another ID than its message's (the CRC stays the message's own).
@@ -43,8 +46,10 @@ def frame(db, name: str, *, counter: int, seq: int, values, t: float = 0.0, stre
     msg = db.get_message_by_name(name)
     crc_id = msg.frame_id
     fid = msg.frame_id if frame_id is None else frame_id
-    signals = {"Counter": counter, "Count": len(values), "Seq": seq, "Time": t, "Stream": stream, "CRC": 0,
-               **{f"Value{i}": (values[i] if i < len(values) else 0.0) for i in range(5)}}
+    doubles = list(values) + list(applied)
+    signals = {"Counter": counter, "Count": len(values), "Applied": len(applied), "Version": 2, "Flags": 0,
+               "Seq": seq, "Time": t, "Stream": stream, "CRC": 0,
+               **{f"Value{i}": (doubles[i] if i < len(doubles) else 0.0) for i in range(5)}}
     data = bytearray(msg.encode(signals))
     struct.pack_into("<I", data, 60, frame_crc(crc_id, bytes(data[:60])))
     return can.Message(arbitration_id=fid, data=bytes(data), is_fd=True, is_extended_id=False)
@@ -58,7 +63,7 @@ def test_the_dbc_describes_can_fd_frames_of_doubles(db):
         assert m.is_fd and m.length == 64
         crc = m.get_signal_by_name("CRC")
         assert (crc.start, crc.length) == (480, 32)
-    for sig in ("Time", "Value0", "Value4"):
+    for sig in ("Time", "Value0", "Value3", "Value4"):
         s = names["NC_Y"].get_signal_by_name(sig)
         assert s.is_float and s.length == 64 and s.byte_order == "little_endian"
 
@@ -71,6 +76,7 @@ def test_traffic_decodes_with_cantools_and_is_lossless(bus_pair, db):
     assert msg.arbitration_id == 0x101 and msg.is_fd and len(msg.data) == 64
     fields = db.decode_message(msg.arbitration_id, msg.data)
     assert (fields["Seq"], fields["Count"], fields["Counter"], fields["Time"]) == (12, 2, 0, 12.5)
+    assert (fields["Version"], fields["Flags"], fields["Applied"]) == (2, 0, 0)
     assert [fields["Value0"], fields["Value1"]] == u.tolist()       # doubles: bit for bit
     assert fields["Stream"] == ctrl.stream
     assert fields["CRC"] == frame_crc(0x101, bytes(msg.data[:60]))
@@ -78,12 +84,21 @@ def test_traffic_decodes_with_cantools_and_is_lossless(bus_pair, db):
     assert db.decode_message(0x101, raw.recv(2.0).data)["Counter"] == 1  # rolling, per frame ID
 
 
-def test_the_documented_example_frame(db):
-    """docs/protocol.md shows this frame byte by byte; keep the document and the code in agreement."""
-    msg = frame(db, "NC_Y", counter=7, seq=42, values=[4.2], t=42.0, stream=0x12345678)
+def test_the_documented_example_frames(db):
+    """docs/protocol.md shows these frames byte by byte; keep the document and the code in agreement."""
+    msg = frame(db, "NC_Y", counter=7, seq=42, values=[4.2], applied=[50.0], t=42.0, stream=0x12345678)
     assert msg.data.hex(" ") == (
-        "07 01 00 00 2a 00 00 00 00 00 00 00 00 00 45 40 cd cc cc cc cc cc 10 40 " + "00 " * 32 +
-        "78 56 34 12 d5 17 35 40")
+        "07 11 02 00 2a 00 00 00 78 56 34 12 00 00 00 00 00 00 45 40 cd cc cc cc cc cc 10 40 "
+        "00 00 00 00 00 00 49 40 " + "00 " * 24 + "e8 09 b3 9c")
+    keyed = pack_sample(0x100, 7, 42, 0x12345678, 42.0, [4.2], [50.0], key=bytes(range(32)))
+    assert keyed.hex(" ") == (
+        "07 11 02 01 2a 00 00 00 78 56 34 12 00 00 00 00 00 00 45 40 cd cc cc cc cc cc 10 40 "
+        "00 00 00 00 00 00 49 40 " + "00 " * 8 +
+        "bd 65 80 c2 e4 27 02 f1 dd 44 a9 a8 57 37 10 fb 85 da c0 8a")
+    # The MAC as a third party computes it from the document: HMAC-SHA256 over ID + bytes 0..43.
+    mac = hmac.new(bytes(range(32)), struct.pack("<I", 0x100) + keyed[:44], hashlib.sha256).digest()[:16]
+    assert keyed[44:60] == mac and keyed[60:] == struct.pack("<I", zlib.crc32(struct.pack("<I", 0x100) + keyed[:60]))
+    assert db.decode_message(0x100, keyed)["Flags"] == 1
 
 
 def test_counter_gaps_repeats_and_corruption_are_seen(bus_pair, db):

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from neuroctl.runtime import wire
 from neuroctl.runtime.transport.zenoh_transport import ZenohTransport
-from transport_helpers import RawZenoh, deliver, free_endpoint, until
+from transport_helpers import Frames, RawZenoh, deliver, free_endpoint, until
 
 
 @pytest.fixture
@@ -47,15 +47,17 @@ def test_every_bad_payload_is_counted_by_reason_and_the_receiver_goes_on(loop2x2
     raw = RawZenoh(ep)
     try:
         deliver(lambda: raw.put("test/z/y", wire.encode("y", 0, 0.0, [0.0, 0.0], stream=5)), ctrl.recv)
-        good = wire.encode("y", 1, 1.0, [1.0, 2.0], stream=5)
+        good = wire.encode("y", 1, 1.0, [1.0, 2.0], stream=5, counter=1)
         bad = {
             "bad_magic": b"definitely not a neuroctl frame, just some text",
             "bad_length": good[:-3],
-            "bad_version": wire.pack_raw(1, 5, 1, 1.0, [1.0, 2.0], version=7),
-            "bad_crc": good[:30] + bytes([good[30] ^ 0x40]) + good[31:],
+            "bad_version": wire.pack_raw(1, 5, 1, 1.0, [1.0, 2.0], version=1),
+            "bad_crc": good[:34] + bytes([good[34] ^ 0x40]) + good[35:],
             "non_finite": wire.pack_raw(1, 5, 1, 1.0, [math.nan, 2.0]),
             "kind_mismatch": wire.encode("u", 1, 1.0, [1.0, 2.0], stream=5),   # a u frame on the y key
             "wrong_count": wire.encode("y", 1, 1.0, [1.0, 2.0, 3.0], stream=5),
+            "bad_mac": wire.encode("y", 1, 1.0, [1.0, 2.0], stream=5, key=bytes(32)),  # a keyed sender
+            "oversize": b"NC" + bytes(4096),
         }
         for data in bad.values():
             raw.put("test/z/y", data)
@@ -75,10 +77,10 @@ def test_every_bad_payload_is_counted_by_reason_and_the_receiver_goes_on(loop2x2
 
 def test_out_of_order_repeated_stale_and_restarted_senders(loop2x2):
     ctrl, _, ep = loop2x2
-    raw = RawZenoh(ep)
+    raw, frames = RawZenoh(ep), Frames()
     try:
         def y(seq, stream=1):
-            raw.put("test/z/y", wire.encode("y", seq, float(seq), [float(seq), 0.0], stream=stream))
+            raw.put("test/z/y", frames("y", seq, float(seq), [float(seq), 0.0], stream))
 
         deliver(lambda: y(10), ctrl.recv)
         for seq in (9, 10, 14, 14, 12):    # older, repeated, gap of 3, repeated, older
@@ -87,12 +89,18 @@ def test_out_of_order_repeated_stale_and_restarted_senders(loop2x2):
         seen = [ctrl.recv(2.0).seq, ctrl.recv(2.0).seq]
         assert seen == [14, 15]
         assert ctrl.counters.rejected == {"out_of_order": 2, "repeated_seq": 2}
-        assert ctrl.link.lost == 3                     # 11, 12, 13 never came in order
-        y(0, stream=2)                                 # the sender restarted: new stream, seq 0
-        assert ctrl.recv(2.0).seq == 0 and ctrl.link.restarts == 1
-        y(16, stream=1)                                # the old stream is gone for good
+        # 9 and 12 came with fresh counters: no honest sender does that (a re-send repeats the seq),
+        # so they do not move the counter, and the next frame shows two frames missing.
+        assert ctrl.link.lost == 2
+        # The sender restarted: a new stream is adopted after three consecutive in-order frames.
+        y(0, stream=2)
         y(1, stream=2)
-        assert ctrl.recv(2.0).seq == 1
+        y(2, stream=2)
+        assert ctrl.recv(2.0).seq == 2 and ctrl.link.restarts == 1
+        assert ctrl.counters.rejected["new_stream"] == 2
+        y(16, stream=1)                                # the old stream is gone for good
+        y(3, stream=2)
+        assert ctrl.recv(2.0).seq == 3
         assert ctrl.counters.rejected["stale_stream"] == 1
     finally:
         raw.close()

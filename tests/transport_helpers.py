@@ -37,6 +37,20 @@ def deliver(send, recv, timeout_s: float = 10.0):
     return until(attempt, timeout_s, "the first sample to arrive")
 
 
+class Frames:
+    """wire.encode with a rolling frame counter per (kind, stream), as an honest sender keeps it."""
+
+    def __init__(self) -> None:
+        self.counters: dict[tuple[str, int], int] = {}
+
+    def __call__(self, kind: str, seq: int, t: float, values, stream: int, **kwargs) -> bytes:
+        from neuroctl.runtime import wire
+
+        c = self.counters.get((kind, stream), -1) + 1
+        self.counters[(kind, stream)] = c
+        return wire.encode(kind, seq, t, values, stream, counter=c, **kwargs)
+
+
 class RawZenoh:
     """A bare Zenoh session publishing arbitrary bytes on any key: the misbehaving third party."""
 

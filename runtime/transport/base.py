@@ -7,10 +7,11 @@ Roles and what they send / receive (the wire formats are in docs/protocol.md):
     plant       "y"                   "u"
     operator    "setpoint"            status
 
-A transport decodes and checks every message (length, version, CRC, sequence order, finite
-values); anything it rejects is counted in ``counters`` under a reason and dropped, never raised:
-bad input must not crash the loop.  Semantic checks (set-point limits, staleness) belong to the
-controller core and loop, not here.
+A transport decodes and checks every message (size before anything else, length, version, CRC,
+MAC on a keyed link, finite values, frame counter, sequence order and the takeover rules of
+``runtime.transport.sequence``); anything it rejects is counted in ``counters`` under a reason
+and dropped, never raised: bad input must not crash the loop.  Semantic checks (set-point
+limits, staleness) belong to the controller core and loop, not here.
 """
 
 from __future__ import annotations
@@ -30,6 +31,9 @@ class Sample:
     seq: int           # sender's sequence number (per kind, increasing)
     t: float           # sender's timestamp in seconds (wall clock, or sample time k*Ts in lockstep)
     values: np.ndarray  # float64, n_y values for "y" and "setpoint", n_u for "u"
+    # y only, optional: the input the plant gateway really applied when it read this y (its
+    # actuator readback), n_u values; None when the gateway does not send it.
+    u_applied: np.ndarray | None = None
 
 
 @dataclass
@@ -59,8 +63,8 @@ class Transport(ABC):
     def close(self) -> None: ...
 
     @abstractmethod
-    def send(self, kind: str, seq: int, t: float, values: np.ndarray) -> None:
-        """Publish one sample of ``kind`` (must be one this role sends)."""
+    def send(self, kind: str, seq: int, t: float, values: np.ndarray, u_applied: np.ndarray | None = None) -> None:
+        """Publish one sample of ``kind`` (must be one this role sends); ``u_applied`` with y only."""
 
     @abstractmethod
     def recv(self, timeout_s: float) -> Sample | None:

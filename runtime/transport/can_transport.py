@@ -2,14 +2,17 @@
 
 Why CAN FD and this layout (docs/protocol.md, "CAN"): values travel as IEEE doubles so a lockstep
 SIL run over CAN reproduces the in-process simulation exactly; 64 data bytes hold the sequence
-number, the timestamp, up to five doubles, the sender's stream id, a rolling counter and a CRC.
-Classic CAN (8 bytes) could carry one double and nothing else.
+number, the sender's stream id, the timestamp, up to five doubles (values, then in y frames the
+input the gateway applied), a rolling counter and a CRC.  On a keyed link a 16-byte MAC takes the
+place of the last two doubles, so a frame holds three.  Classic CAN (8 bytes) could carry one
+double and nothing else.
 
-Checks on every received frame, in order: length, CRC (covers the frame ID, so a frame sent on
-the wrong ID fails too), rolling counter (an equal counter is a repeated frame and is rejected;
-a gap counts lost frames), value count, finite values, then the sample's (stream, seq) order.
-Signals are packed and unpacked by cantools from the DBC, so any CAN tool with the DBC decodes
-the traffic; only the CRC is patched in after packing, at the CRC signal's position.
+Checks on every received frame, in order: size (oversize before the bytes are copied), length,
+CRC (covers the frame ID, so a frame sent on the wrong ID fails too), version, MAC on a keyed
+link, value counts, finite values, then the rolling counter (an equal counter is a repeated
+frame; a gap counts lost frames) and the sample's (stream, seq) order and takeover rules.
+Sample frames are packed with ``struct`` at the DBC's positions (a test decodes them with
+cantools and the DBC); the status frame is packed by cantools from the DBC.
 """
 
 from __future__ import annotations
@@ -23,16 +26,33 @@ from pathlib import Path
 
 import numpy as np
 from neuroctl.runtime.fallback import OTHER_REASON_CODE, REASON_CODES, REASON_NAMES
+from neuroctl.runtime.transport.auth import frame_mac, mac_ok
 from neuroctl.runtime.transport.base import ROLES, Counters, Sample, Transport
 from neuroctl.runtime.transport.errors import TransportOpenError
-from neuroctl.runtime.transport.sequence import LinkStats, ReplyCache, SequenceGate, new_stream_id
+from neuroctl.runtime.transport.sequence import (
+    DEFAULT_SILENCE_S,
+    FrameCounter,
+    LinkStats,
+    ReplyCache,
+    SequenceGate,
+    accept_sample,
+    new_stream_id,
+)
 
 DBC_PATH = Path(__file__).resolve().parents[1] / "neuroctl.dbc"
 MESSAGE_FOR_KIND = {"y": "NC_Y", "u": "NC_U", "setpoint": "NC_SETPOINT"}
 STATUS_MESSAGE = "NC_STATUS"
 NODE_ID_STRIDE = 0x10  # node n uses the DBC's IDs + 16 n, so up to 64 loops share one bus
 MAX_NODE_ID = 63
-MAX_VALUES = 5
+MAX_VALUES = 5           # doubles in a sample frame: values, then u_applied in y frames
+MAX_VALUES_KEYED = 3     # with a MAC in bytes 44..59
+FRAME_SIZE = 64
+VERSION = 2
+FLAG_MAC = 0x01
+_HEAD = struct.Struct("<BBBBIId")  # Counter, Count|Applied<<4, Version, Flags, Seq, Stream, Time
+VALUES_OFFSET = _HEAD.size         # 20
+MAC_OFFSET = VALUES_OFFSET + 8 * MAX_VALUES_KEYED  # 44
+CRC_OFFSET = 60
 INTERFACES = ("socketcan", "virtual")
 SEQ_MODULUS = 2**32
 UINT32_MAX = 2**32 - 1
@@ -65,6 +85,22 @@ def frame_crc(frame_id: int, covered: bytes) -> int:
     return zlib.crc32(covered, zlib.crc32(struct.pack("<I", frame_id)))
 
 
+def pack_sample(frame_id: int, counter: int, seq: int, stream: int, t: float, values, u_applied=(),
+                key: bytes | None = None, *, version: int = VERSION) -> bytes:
+    """The 64 data bytes of a sample frame (docs/protocol.md, "Sample frames"); no checks."""
+    vals = np.concatenate([np.asarray(values, "<f8").reshape(-1), np.asarray(u_applied, "<f8").reshape(-1)])
+    n, m = np.asarray(values).size, np.asarray(u_applied).size
+    flags = FLAG_MAC if key is not None else 0
+    data = bytearray(FRAME_SIZE)
+    _HEAD.pack_into(data, 0, counter & 0xFF, (n & 0x0F) | ((m & 0x0F) << 4), version, flags,
+                    seq % SEQ_MODULUS, stream, t)
+    data[VALUES_OFFSET:VALUES_OFFSET + 8 * vals.size] = vals.astype("<f8").tobytes()
+    if key is not None:
+        data[MAC_OFFSET:CRC_OFFSET] = frame_mac(key, struct.pack("<I", frame_id) + bytes(data[:MAC_OFFSET]))
+    struct.pack_into("<I", data, CRC_OFFSET, frame_crc(frame_id, bytes(data[:CRC_OFFSET])))
+    return bytes(data)
+
+
 class _Layout:
     """One DBC message and where its CRC sits, checked once when the transport opens."""
 
@@ -74,7 +110,6 @@ class _Layout:
             raise ValueError(f"{DBC_PATH.name}: {message.name}.CRC must be a byte-aligned little-endian uint32")
         self.message, self.frame_id, self.length = message, frame_id, message.length
         self.crc_offset = crc.start // 8
-        self.zero_values = {f"Value{i}": 0.0 for i in range(MAX_VALUES)}
 
     def pack(self, signals: dict) -> bytes:
         data = bytearray(self.message.encode(signals))
@@ -95,6 +130,7 @@ class CanTransport(Transport):
     def __init__(
         self, role: str, n_u: int = 1, n_y: int = 1, *, interface: str = "socketcan", channel: str = "can0",
         node_id: int = 0, bitrate: int | None = None, data_bitrate: int | None = None, bitrate_switch: bool = True,
+        key: bytes | None = None, silence_s: float = DEFAULT_SILENCE_S,
     ) -> None:
         if role not in ROLES:
             raise ValueError(f"role must be one of {ROLES}, got {role!r}")
@@ -102,19 +138,23 @@ class CanTransport(Transport):
             raise ValueError(f"interface must be one of {INTERFACES}, got {interface!r}")
         if not 0 <= node_id <= MAX_NODE_ID:
             raise ValueError(f"node_id must be 0..{MAX_NODE_ID}, got {node_id}")
-        if max(n_u, n_y) > MAX_VALUES:
-            raise ValueError(f"a CAN frame carries at most {MAX_VALUES} values; this loop has n_u={n_u}, "
-                             f"n_y={n_y} (use the Zenoh transport)")
+        capacity = MAX_VALUES if key is None else MAX_VALUES_KEYED
+        if max(n_u, n_y) > capacity:
+            raise ValueError(f"a CAN frame carries at most {capacity} values{' with a MAC' if key else ''}; "
+                             f"this loop has n_u={n_u}, n_y={n_y} (use the Zenoh transport)")
         self.role, self.n_u, self.n_y = role, n_u, n_y
         self.interface, self.channel, self.node_id = interface, channel, node_id
         self.bitrate, self.data_bitrate, self.bitrate_switch = bitrate, data_bitrate, bitrate_switch
+        self.key, self.capacity = key, capacity
         self.counters = Counters()
         self.link = LinkStats()
         self.stream = new_stream_id()
-        self._gate = SequenceGate(self.link, modulus=SEQ_MODULUS)
+        self.tap = None  # a fault injector (sim_bridge.faults) between this end and the bus, or None
+        self._gate = SequenceGate(self.link, modulus=SEQ_MODULUS, silence_s=silence_s)
+        self._frames = FrameCounter(self.link, 256)
         self._reply = ReplyCache()
         self._tx_counter: dict[int, int] = {}
-        self._rx_counter: dict[int, tuple[int, int]] = {}  # frame id -> (stream, last counter)
+        self._ready: list[tuple[str, bytes]] = []
         self._bus = None
         self._can = None  # the python-can module, imported when the bus opens
         self._layouts: dict[str, _Layout] = {}
@@ -159,7 +199,7 @@ class CanTransport(Transport):
                 self._bus = None
 
     # -- sending -----------------------------------------------------------------------------
-    def send(self, kind: str, seq: int, t: float, values: np.ndarray) -> None:
+    def send(self, kind: str, seq: int, t: float, values: np.ndarray, u_applied: np.ndarray | None = None) -> None:
         if kind not in SENDS[self.role]:
             raise ValueError(f"a {self.role} does not send {kind!r} (it sends {SENDS[self.role]})")
         vals = np.asarray(values, dtype=float).reshape(-1)
@@ -168,14 +208,21 @@ class CanTransport(Transport):
             raise ValueError(f"{kind} has {expected} values here, got {vals.size}")
         if not (np.all(np.isfinite(vals)) and math.isfinite(t)):
             raise ValueError(f"refusing to send non-finite {kind}: t={t}, values={vals.tolist()}")
+        applied = np.asarray(() if u_applied is None or kind != "y" else u_applied, float).reshape(-1)
+        if vals.size + applied.size > self.capacity or not np.all(np.isfinite(applied)):
+            applied = np.empty(0)  # no room (or nothing sound) to read back: the frame goes without it
         layout = self._layouts[kind]
-        signals = {"Count": vals.size, "Seq": seq % SEQ_MODULUS, "Time": float(t), **layout.zero_values,
-                   "Stream": self.stream, "CRC": 0}
-        for i, v in enumerate(vals):
-            signals[f"Value{i}"] = float(v)
-        self._send_frame(layout, signals)
+        counter = self._next_counter(layout.frame_id)
+        data = pack_sample(layout.frame_id, counter, seq, self.stream, float(t), vals, applied, self.key)
+        frames = [data] if self.tap is None else self.tap.outgoing(kind, data)
+        if all([self._put(layout.frame_id, frame) for frame in frames]):
+            self.counters.sent += 1
         if kind == "u":
             self._reply.remember(seq, t, vals)
+
+    def codec(self) -> CanCodec:
+        """How a fault injector reads and forges this transport's frames."""
+        return CanCodec(self)
 
     def send_status(self, status: dict) -> None:
         if self.role != "controller":
@@ -183,20 +230,27 @@ class CanTransport(Transport):
         self._send_frame(self._layouts["status"], status_signals(status, self.stream))
 
     def _send_frame(self, layout: _Layout, signals: dict) -> None:
+        signals["Counter"] = self._next_counter(layout.frame_id)
+        if self._put(layout.frame_id, layout.pack(signals)):
+            self.counters.sent += 1
+
+    def _next_counter(self, frame_id: int) -> int:
+        counter = (self._tx_counter.get(frame_id, -1) + 1) & 0xFF
+        self._tx_counter[frame_id] = counter
+        return counter
+
+    def _put(self, frame_id: int, data: bytes) -> bool:
         can = self._can
-        counter = (self._tx_counter.get(layout.frame_id, -1) + 1) & 0xFF
-        self._tx_counter[layout.frame_id] = counter
-        signals["Counter"] = counter
-        msg = can.Message(arbitration_id=layout.frame_id, data=layout.pack(signals), is_extended_id=False,
-                          is_fd=True, bitrate_switch=self.bitrate_switch)
+        msg = can.Message(arbitration_id=frame_id, data=data, is_extended_id=False, is_fd=True,
+                          bitrate_switch=self.bitrate_switch)
         try:
             self._bus.send(msg, timeout=0.05)
         except can.CanError:
             # A full transmit queue or a bus-off is the bus's state, not a bug here: count it and
             # go on; lockstep recovers (the gateway asks again), periodic sends again next tick.
             self.link.send_errors += 1
-            return
-        self.counters.sent += 1
+            return False
+        return True
 
     # -- receiving ---------------------------------------------------------------------------
     def recv(self, timeout_s: float) -> Sample | None:
@@ -205,11 +259,8 @@ class CanTransport(Transport):
             got = self._next_frame(deadline)
             if got is None:
                 return None
-            kind, fields = got
-            if kind == "status":
-                continue
-            sample = self._accept(kind, fields)
-            if sample is not None:
+            kind, sample = got
+            if kind != "status":
                 return sample
 
     def recv_status(self, timeout_s: float) -> dict | None:
@@ -223,9 +274,37 @@ class CanTransport(Transport):
             if kind == "status":
                 return status_record(fields)
 
-    def _next_frame(self, deadline: float) -> tuple[str, dict] | None:
-        """The next frame that passes length, CRC and counter checks, as decoded signals."""
+    def _next_frame(self, deadline: float) -> tuple[str, object] | None:
+        """The next frame that passes the frame checks: a Sample candidate, or a status frame's signals."""
         while True:
+            got = self._next_raw(deadline)
+            if got is None:
+                return None
+            kind, data = got
+            self.counters.received += 1
+            if len(data) > FRAME_SIZE:
+                self.counters.reject("oversize")
+                continue
+            if len(data) != FRAME_SIZE:
+                self.counters.reject("bad_length")
+                continue
+            layout = self._layouts[kind]
+            if not layout.crc_ok(data):
+                self.counters.reject("bad_crc")
+                continue
+            if kind == "status":
+                return kind, layout.unpack(data)
+            sample = self._decode_sample(kind, layout.frame_id, data)
+            if sample is not None:
+                return kind, sample
+
+    def _next_raw(self, deadline: float) -> tuple[str, bytes] | None:
+        """The next frame on one of our IDs as (kind, data), through the fault tap if there is one."""
+        while True:
+            if self.tap is not None:
+                self._ready.extend(self.tap.due())
+            if self._ready:
+                return self._ready.pop(0)
             remaining = deadline - time.monotonic()
             if remaining <= 0:
                 return None
@@ -235,53 +314,77 @@ class CanTransport(Transport):
             kind = self._kind_of_id.get(msg.arbitration_id)
             if kind is None or msg.is_error_frame or msg.is_remote_frame or msg.is_extended_id:
                 continue  # someone else's traffic (virtual buses do not filter by ID)
-            self.counters.received += 1
+            if len(msg.data) > FRAME_SIZE:  # only a virtual bus carries these; never copy them
+                self.counters.received += 1
+                self.counters.reject("oversize")
+                continue
             data = bytes(msg.data)
-            layout = self._layouts[kind]
-            if len(data) != layout.length:
-                self.counters.reject("bad_length")
-                continue
-            if not layout.crc_ok(data):
-                self.counters.reject("bad_crc")
-                continue
-            fields = layout.unpack(data)
-            if not self._counter_ok(msg.arbitration_id, int(fields["Stream"]), int(fields["Counter"])):
-                self.counters.reject("repeated_frame")
-                continue
-            return kind, fields
+            if self.tap is None:
+                return kind, data
+            self._ready.extend((kind, d) for d in self.tap.incoming(kind, data))
 
-    def _counter_ok(self, frame_id: int, stream: int, counter: int) -> bool:
-        """False for a repeated frame; counts the frames a gap says were lost."""
-        last = self._rx_counter.get(frame_id)
-        self._rx_counter[frame_id] = (stream, counter)
-        if last is None or last[0] != stream:
-            return True  # first frame, or the sender restarted: its counter starts anywhere
-        gap = (counter - last[1]) & 0xFF
-        if gap == 0:
-            return False
-        self.link.lost += gap - 1
-        return True
-
-    def _accept(self, kind: str, fields: dict) -> Sample | None:
-        n = int(fields["Count"])
-        if n != (self.n_u if kind == "u" else self.n_y):
+    def _decode_sample(self, kind: str, frame_id: int, data: bytes) -> Sample | None:
+        counter, count, version, flags, seq, stream, t = _HEAD.unpack_from(data)
+        if version != VERSION:
+            self.counters.reject("bad_version")
+            return None
+        has_mac = bool(flags & FLAG_MAC)
+        if has_mac != (self.key is not None) or (has_mac and not mac_ok(
+                self.key, struct.pack("<I", frame_id) + data[:MAC_OFFSET], data[MAC_OFFSET:CRC_OFFSET])):
+            self.counters.reject("bad_mac")
+            return None
+        n, m = count & 0x0F, count >> 4
+        if n != (self.n_u if kind == "u" else self.n_y) or m not in (0, self.n_u) or (m and kind != "y") \
+                or n + m > self.capacity:
             self.counters.reject("wrong_count")
             return None
-        values = np.array([fields[f"Value{i}"] for i in range(n)], dtype=float)
-        t = float(fields["Time"])
-        if not (math.isfinite(t) and np.all(np.isfinite(values))):
+        vals = np.frombuffer(data, "<f8", count=n + m, offset=VALUES_OFFSET).astype(float)
+        if not (math.isfinite(t) and np.all(np.isfinite(vals))):
             self.counters.reject("non_finite")
             return None
-        reason, seq = self._gate.check(kind, int(fields["Stream"]), int(fields["Seq"]))
-        if reason is not None:
-            self.counters.reject(reason)
-            if reason == "repeated_seq" and kind == "y" and self.role == "controller":
-                cached = self._reply.reply_for(seq)
-                if cached is not None:
-                    self.send("u", *cached)
-                    self.link.resent += 1
+        sample = Sample(kind=kind, seq=seq, t=t, values=vals[:n], u_applied=vals[n:] if m else None)
+        reason = accept_sample(self._gate, self._frames, sample, stream, counter)
+        if reason is None:
+            return sample
+        self.counters.reject(reason)
+        if reason == "repeated_seq" and kind == "y" and self.role == "controller":
+            cached = self._reply.reply_for(sample.seq)
+            if cached is not None:
+                self.send("u", *cached)
+                self.link.resent += 1
+        return None
+
+
+class CanCodec:
+    """Reads and forges this transport's sample frames, for a fault injector (sim_bridge.faults)."""
+
+    oversize = 72  # beyond CAN FD's 64 bytes: only a virtual bus can carry it
+
+    def __init__(self, transport: CanTransport) -> None:
+        self.transport = transport
+
+    def peek(self, frame: bytes) -> tuple[int, int, float, int] | None:
+        if len(frame) != FRAME_SIZE:
             return None
-        return Sample(kind=kind, seq=seq, t=t, values=values)
+        counter, _, _, _, seq, stream, t = _HEAD.unpack_from(frame)
+        return stream, seq, t, counter
+
+    def forge(self, kind: str, stream: int, seq: int, t: float, values, counter: int, *, signed: bool,
+              u_applied=()) -> bytes:
+        tr = self.transport
+        key = tr.key if signed else (None if tr.key is None else b"\0" * 32)
+        return pack_sample(tr.frame_id(kind), counter, seq, stream, t, values, u_applied, key)
+
+    def count(self, frame: bytes) -> int:
+        return frame[1] & 0x0F
+
+    @staticmethod
+    def far_ahead(seq: int, r: int) -> int:
+        """A seq as far ahead as 32 bits can say (half the ring): CAN's 'seq near 2**64'."""
+        return seq + 2**31 - 1 - r
+
+    def garbage(self, rng) -> bytes:
+        return bytes(rng.integers(0, 256, FRAME_SIZE, dtype=np.uint8))
 
 
 # -- the status frame ------------------------------------------------------------------------

@@ -7,7 +7,8 @@
       listen: [tcp/127.0.0.1:7447]        node_id: 0                # IDs = DBC IDs + 16 * node_id
       connect: []                         bitrate: 500000           # where the interface sets it
       multicast_scouting: false           data_bitrate: 2000000
-                                          bitrate_switch: true
+      zenoh_config: zenoh.json5 # TLS...  bitrate_switch: true
+      auth: {key_file: link.key}          auth: {key_file: link.key}
 
 Nothing is imported from zenoh or python-can here: the chosen transport imports its library when
 it opens, so a CAN device needs no Zenoh and ``--check`` works before the bus is up.
@@ -16,13 +17,14 @@ it opens, so a CAN device needs no Zenoh and ``--check`` works before the bus is
 from __future__ import annotations
 
 import re
+from pathlib import Path
 
 from neuroctl.runtime.transport.base import ROLES, Transport
 from neuroctl.runtime.yamlconf import _MISSING, Section
 
 KINDS = ("zenoh", "can")
-ZENOH_KEYS = ("kind", "prefix", "mode", "listen", "connect", "multicast_scouting")
-CAN_KEYS = ("kind", "interface", "channel", "node_id", "bitrate", "data_bitrate", "bitrate_switch")
+ZENOH_KEYS = ("kind", "prefix", "mode", "listen", "connect", "multicast_scouting", "zenoh_config", "auth")
+CAN_KEYS = ("kind", "interface", "channel", "node_id", "bitrate", "data_bitrate", "bitrate_switch", "auth")
 ZENOH_MODES = ("peer", "client")
 # <protocol>/<address>[#config]: tcp/127.0.0.1:7447, udp/[::1]:7447, tls/host:7447, unixsock-stream/path
 _ENDPOINT = re.compile(r"^[a-z][a-z0-9-]*/\S+$")
@@ -30,14 +32,40 @@ _ENDPOINT = re.compile(r"^[a-z][a-z0-9-]*/\S+$")
 _PREFIX = re.compile(r"^[^/*$?#\s]+(/[^/*$?#\s]+)*$")
 
 
-def transport_from_config(section: Section, role: str, n_u: int, n_y: int) -> Transport:
-    """Check ``section`` completely and build (not open) the transport for ``role``."""
+def transport_from_config(section: Section, role: str, n_u: int, n_y: int, *,
+                          silence_s: float | None = None) -> Transport:
+    """Check ``section`` completely and build (not open) the transport for ``role``.
+
+    ``silence_s``: how long (wall seconds) the current sender of a kind must be silent before a new
+    stream may replace it at once; the controller passes its stale timeout.
+    """
+    from neuroctl.runtime.transport.sequence import DEFAULT_SILENCE_S
+
     if role not in ROLES:
         raise ValueError(f"role must be one of {ROLES}, got {role!r}")
     kind = _kind(section)
+    extra = {"key": _link_key(section), "silence_s": DEFAULT_SILENCE_S if silence_s is None else silence_s}
     if kind == "zenoh":
-        return _zenoh(section, role, n_u, n_y)
-    return _can(section, role, n_u, n_y)
+        return _zenoh(section, role, n_u, n_y, extra)
+    return _can(section, role, n_u, n_y, extra)
+
+
+def _relative(section: Section, value: str) -> Path:
+    p = Path(value).expanduser()
+    return p if p.is_absolute() or section.file.startswith("<") else Path(section.file).parent / p
+
+
+def _link_key(section: Section) -> bytes | None:
+    """``auth: {key_file: FILE}``: the loop's link key (32 bytes); relative to the deploy file."""
+    from neuroctl.runtime.transport.auth import load_link_key
+
+    if not section.has("auth"):
+        return None
+    auth = section.section("auth")
+    auth.unknown_keys(("key_file",))
+    name = auth.get_str("key_file")
+    what = "--link-key" if section.file.startswith("<") else f"{section.file}: {auth.key('key_file')}"
+    return load_link_key(_relative(section, name), what)
 
 
 def _kind(section: Section) -> str:
@@ -50,7 +78,7 @@ def _kind(section: Section) -> str:
     return section.get_str(name, choices=KINDS)
 
 
-def _zenoh(section: Section, role: str, n_u: int, n_y: int) -> Transport:
+def _zenoh(section: Section, role: str, n_u: int, n_y: int, extra: dict) -> Transport:
     from neuroctl.runtime.transport.zenoh_transport import DEFAULT_ENDPOINT, DEFAULT_PREFIX, ZenohTransport
 
     section.unknown_keys(ZENOH_KEYS + ("type",))
@@ -75,8 +103,16 @@ def _zenoh(section: Section, role: str, n_u: int, n_y: int) -> Transport:
     if not listen and not connect:
         raise section.error("listen", listen, "at least one listen or connect endpoint")
     scouting = section.get_bool("multicast_scouting", False)
+    config_file = None
+    if section.has("zenoh_config"):
+        name = section.get_str("zenoh_config")
+        config_file = _relative(section, name)
+        if not config_file.is_file():
+            raise section.error("zenoh_config", name, f"an existing Zenoh JSON5 configuration file "
+                                                      f"(looked for {config_file})")
     return ZenohTransport(role, prefix, n_u, n_y, listen=listen, connect=connect, mode=mode,
-                          multicast_scouting=scouting)
+                          multicast_scouting=scouting, config_file=None if config_file is None else str(config_file),
+                          **extra)
 
 
 def _endpoints(section: Section, name: str) -> list[str] | None:
@@ -93,13 +129,21 @@ def _endpoints(section: Section, name: str) -> list[str] | None:
     return list(value)
 
 
-def _can(section: Section, role: str, n_u: int, n_y: int) -> Transport:
-    from neuroctl.runtime.transport.can_transport import INTERFACES, MAX_NODE_ID, MAX_VALUES, CanTransport
+def _can(section: Section, role: str, n_u: int, n_y: int, extra: dict) -> Transport:
+    from neuroctl.runtime.transport.can_transport import (
+        INTERFACES,
+        MAX_NODE_ID,
+        MAX_VALUES,
+        MAX_VALUES_KEYED,
+        CanTransport,
+    )
 
     section.unknown_keys(CAN_KEYS + ("type",))
-    if max(n_u, n_y) > MAX_VALUES:
+    capacity = MAX_VALUES if extra["key"] is None else MAX_VALUES_KEYED
+    if max(n_u, n_y) > capacity:
         name = "type" if section.has("type") else "kind"
-        raise section.error(name, "can", f"a loop of at most {MAX_VALUES} inputs and outputs for CAN "
+        keyed = " with a link key (the MAC takes two values' room)" if extra["key"] else ""
+        raise section.error(name, "can", f"a loop of at most {capacity} inputs and outputs for CAN{keyed} "
                                          f"(this model has n_u={n_u}, n_y={n_y}); use kind: zenoh")
     interface = section.get_str("interface", "socketcan", choices=INTERFACES)
     channel = section.get_str("channel", "can0")
@@ -112,7 +156,7 @@ def _can(section: Section, role: str, n_u: int, n_y: int) -> Transport:
     data_bitrate = _optional_rate(section, "data_bitrate")
     brs = section.get_bool("bitrate_switch", True)
     return CanTransport(role, n_u, n_y, interface=interface, channel=channel, node_id=node_id,
-                        bitrate=bitrate, data_bitrate=data_bitrate, bitrate_switch=brs)
+                        bitrate=bitrate, data_bitrate=data_bitrate, bitrate_switch=brs, **extra)
 
 
 def _optional_rate(section: Section, name: str) -> int | None:

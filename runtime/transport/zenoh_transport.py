@@ -15,17 +15,28 @@ import math
 import queue
 import threading
 import time
+from collections import deque
 from collections.abc import Sequence
 
 import numpy as np
 from neuroctl.runtime import wire
 from neuroctl.runtime.transport.base import ROLES, Counters, Sample, Transport
 from neuroctl.runtime.transport.errors import TransportOpenError
-from neuroctl.runtime.transport.sequence import LinkStats, ReplyCache, SequenceGate, new_stream_id
+from neuroctl.runtime.transport.sequence import (
+    DEFAULT_SILENCE_S,
+    FrameCounter,
+    LinkStats,
+    ReplyCache,
+    SequenceGate,
+    accept_sample,
+    new_stream_id,
+)
 
 DEFAULT_PREFIX = "neuroctl"
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
-QUEUE_SIZE = 4096  # samples waiting for recv; beyond this they are dropped and counted
+QUEUE_SIZE = 256   # payloads waiting for recv; beyond this they are dropped and counted
+CHANNEL_SIZE = 64  # Zenoh's own FIFO per subscriber (samples, each up to the router's size limit)
+MAX_STATUS_SIZE = 65536
 
 SENDS = {"controller": ("u",), "plant": ("y",), "operator": ("setpoint",)}
 RECEIVES = {"controller": ("y", "setpoint"), "plant": ("u",), "operator": ()}
@@ -37,11 +48,16 @@ def key_for(prefix: str, kind: str) -> str:
 
 
 def zenoh_config(listen: Sequence[str], connect: Sequence[str], mode: str = "peer",
-                 multicast_scouting: bool = False):
-    """A ``zenoh.Config`` that listens and connects only where told; multicast scouting off by default."""
+                 multicast_scouting: bool = False, config_file: str | None = None):
+    """A ``zenoh.Config`` that listens and connects only where told; multicast scouting off by default.
+
+    ``config_file`` (``transport.zenoh_config``: a Zenoh JSON5 file with TLS, access control, ...)
+    is read first and ours laid on top of it: the keys set here always win (docs/protocol.md,
+    "Zenoh configuration"), so such a file cannot turn scouting on or open another listener.
+    """
     import zenoh
 
-    cfg = zenoh.Config()
+    cfg = zenoh.Config.from_file(str(config_file)) if config_file else zenoh.Config()
     cfg.insert_json5("mode", json.dumps(mode))
     cfg.insert_json5("listen/endpoints", json.dumps(list(listen)))
     cfg.insert_json5("connect/endpoints", json.dumps(list(connect)))
@@ -63,7 +79,8 @@ class ZenohTransport(Transport):
     def __init__(
         self, role: str, prefix: str = DEFAULT_PREFIX, n_u: int = 1, n_y: int = 1, *,
         listen: Sequence[str] = (), connect: Sequence[str] = (), mode: str = "peer",
-        multicast_scouting: bool = False,
+        multicast_scouting: bool = False, key: bytes | None = None, silence_s: float = DEFAULT_SILENCE_S,
+        config_file: str | None = None,
     ) -> None:
         if role not in ROLES:
             raise ValueError(f"role must be one of {ROLES}, got {role!r}")
@@ -72,14 +89,24 @@ class ZenohTransport(Transport):
         self.role, self.prefix, self.n_u, self.n_y = role, prefix.rstrip("/"), n_u, n_y
         self.listen, self.connect, self.mode = list(listen), list(connect), mode
         self.multicast_scouting = multicast_scouting
+        self.key = key
+        self.config_file = config_file
         self.counters = Counters()
         self.link = LinkStats()
         self.stream = new_stream_id()
-        self._gate = SequenceGate(self.link)
+        self.tap = None  # a fault injector (sim_bridge.faults) between this end and the wire, or None
+        self._gate = SequenceGate(self.link, silence_s=silence_s)
+        self._frames = FrameCounter(self.link, wire.COUNTER_MODULUS)
+        self._tx_counter: dict[str, int] = {}
         self._reply = ReplyCache()
         self._inbox: queue.Queue[tuple[str, bytes]] = queue.Queue(QUEUE_SIZE)
-        self._overflow = 0
-        self._overflow_seen = 0
+        self._ready: deque[tuple[str, bytes]] = deque()
+        # Largest valid payload per key, checked on the pump thread before the bytes are copied
+        # out of Zenoh: an oversize flood never becomes Python objects or fills the inbox.
+        self.max_size = {"y": wire.frame_size(n_y, n_u, mac=True), "u": wire.frame_size(n_u, 0, mac=True),
+                         "setpoint": wire.frame_size(wire.MAX_VALUES, 0, mac=True), STATUS_KEY: MAX_STATUS_SIZE}
+        self._dropped = {"queue_full": 0, "oversize": 0}
+        self._dropped_seen = dict(self._dropped)
         self._overflow_lock = threading.Lock()
         self._session = None
         self._publishers: dict[str, object] = {}
@@ -92,10 +119,12 @@ class ZenohTransport(Transport):
         from zenoh.handlers import FifoChannel
 
         try:
-            self._session = zenoh.open(zenoh_config(self.listen, self.connect, self.mode, self.multicast_scouting))
+            self._session = zenoh.open(zenoh_config(self.listen, self.connect, self.mode, self.multicast_scouting,
+                                                    self.config_file))
         except zenoh.ZError as exc:
+            extra = f", zenoh_config {self.config_file}" if self.config_file else ""
             raise TransportOpenError(f"cannot open a Zenoh session (listen {self.listen}, connect "
-                                     f"{self.connect}, mode {self.mode}): {exc}") from None
+                                     f"{self.connect}, mode {self.mode}{extra}): {exc}") from None
         try:
             for kind in SENDS[self.role]:
                 # express: no batching, each sample leaves at once; REAL_TIME ahead of status.
@@ -107,7 +136,7 @@ class ZenohTransport(Transport):
                     key_for(self.prefix, STATUS_KEY), express=True)
             listens = RECEIVES[self.role] + ((STATUS_KEY,) if self.role == "operator" else ())
             for kind in listens:
-                sub = self._session.declare_subscriber(key_for(self.prefix, kind), FifoChannel(QUEUE_SIZE))
+                sub = self._session.declare_subscriber(key_for(self.prefix, kind), FifoChannel(CHANNEL_SIZE))
                 self._subscribers.append(sub)
                 pump = threading.Thread(target=self._pump, args=(kind, sub.handler), daemon=True,
                                         name=f"zenoh-{self.role}-{kind}")
@@ -135,17 +164,23 @@ class ZenohTransport(Transport):
 
     def _pump(self, kind: str, handler) -> None:
         """Daemon thread: the subscriber's channel -> the inbox, until the subscriber is undeclared."""
-        inbox = self._inbox
+        inbox, limit = self._inbox, self.max_size[kind]
         while True:
             try:
-                data = handler.recv().payload.to_bytes()
+                payload = handler.recv().payload
             except Exception:  # ZError "channel is empty and closed": undeclared, we are done
                 return
+            if len(payload) > limit:  # ZBytes knows its length without copying
+                self._count_dropped("oversize")
+                continue
             try:
-                inbox.put_nowait((kind, data))
+                inbox.put_nowait((kind, payload.to_bytes()))
             except queue.Full:
-                with self._overflow_lock:
-                    self._overflow += 1
+                self._count_dropped("queue_full")
+
+    def _count_dropped(self, reason: str) -> None:
+        with self._overflow_lock:
+            self._dropped[reason] += 1
 
     def wait_for_subscribers(self, kind: str, timeout_s: float) -> bool:
         """True once someone subscribes to what we publish as ``kind`` (e.g. an operator's set point)."""
@@ -159,14 +194,22 @@ class ZenohTransport(Transport):
         return True
 
     # -- sending -----------------------------------------------------------------------------
-    def send(self, kind: str, seq: int, t: float, values: np.ndarray) -> None:
+    def send(self, kind: str, seq: int, t: float, values: np.ndarray, u_applied: np.ndarray | None = None) -> None:
         if kind not in SENDS[self.role]:
             raise ValueError(f"a {self.role} does not send {kind!r} (it sends {SENDS[self.role]})")
-        payload = wire.encode(kind, seq, t, values, self.stream)
-        self._publishers[kind].put(payload)
+        counter = self._tx_counter.get(kind, -1) + 1
+        self._tx_counter[kind] = counter
+        payload = wire.encode(kind, seq, t, values, self.stream, counter=counter, u_applied=u_applied, key=self.key)
+        frames = [payload] if self.tap is None else self.tap.outgoing(kind, payload)
+        for frame in frames:
+            self._publishers[kind].put(frame)
         self.counters.sent += 1
         if kind == "u":
             self._reply.remember(seq, t, values)
+
+    def codec(self) -> ZenohCodec:
+        """How a fault injector reads and forges this transport's frames."""
+        return ZenohCodec(self)
 
     def send_status(self, status: dict) -> None:
         if self.role != "controller":
@@ -209,33 +252,52 @@ class ZenohTransport(Transport):
             return record
 
     def _next_raw(self, deadline: float) -> tuple[str, bytes] | None:
-        self._account_overflow()
-        try:
-            return self._inbox.get(timeout=max(0.0, deadline - time.monotonic()))
-        except queue.Empty:
-            return None
+        self._account_dropped()
+        while True:
+            if self.tap is not None:
+                self._ready.extend(self.tap.due())
+            if self._ready:
+                return self._ready.popleft()
+            try:
+                kind, data = self._inbox.get(timeout=max(0.0, deadline - time.monotonic()))
+            except queue.Empty:
+                self._account_dropped()
+                return None
+            self._account_dropped()  # what the pump dropped before this payload, counted first
+            if self.tap is None:
+                return kind, data
+            self._ready.extend((kind, d) for d in self.tap.incoming(kind, data))
+            if not self._ready and time.monotonic() >= deadline:
+                return None
 
-    def _account_overflow(self) -> None:
+    def _account_dropped(self) -> None:
         with self._overflow_lock:
-            new, self._overflow_seen = self._overflow - self._overflow_seen, self._overflow
-        for _ in range(new):
-            self.counters.reject("queue_full")
+            new = {r: self._dropped[r] - self._dropped_seen[r] for r in self._dropped}
+            self._dropped_seen = dict(self._dropped)
+        for reason, count in new.items():
+            if count:
+                self.counters.received += count
+                self.counters.rejected[reason] = self.counters.rejected.get(reason, 0) + count
 
     def _accept(self, kind: str, data: bytes) -> Sample | None:
         """Decode and check one payload that arrived on ``<prefix>/<kind>``; None if rejected."""
         self.counters.received += 1
+        if len(data) > self.max_size[kind]:  # frames a tap injected after the pump's check
+            self.counters.reject("oversize")
+            return None
         try:
-            sample = wire.decode(data)
+            sample = wire.decode(data, self.key)
         except wire.WireError as exc:
             self.counters.reject(exc.reason)
             return None
         if sample.kind != kind:
             self.counters.reject("kind_mismatch")
             return None
-        if sample.values.size != (self.n_u if kind == "u" else self.n_y):
+        if sample.values.size != (self.n_u if kind == "u" else self.n_y) or (
+                sample.u_applied is not None and sample.u_applied.size != self.n_u):
             self.counters.reject("wrong_count")
             return None
-        reason, _ = self._gate.check(kind, sample.stream, sample.seq)
+        reason = accept_sample(self._gate, self._frames, sample, sample.stream, sample.counter)
         if reason is not None:
             self.counters.reject(reason)
             if reason == "repeated_seq" and kind == "y":
@@ -248,6 +310,40 @@ class ZenohTransport(Transport):
         if cached is not None and self.role == "controller":
             self.send("u", *cached)
             self.link.resent += 1
+
+
+class ZenohCodec:
+    """Reads and forges this transport's frames, for a fault injector (sim_bridge.faults)."""
+
+    oversize = 1 << 20  # a 1 MiB payload
+
+    def __init__(self, transport: ZenohTransport) -> None:
+        self.transport = transport
+
+    def peek(self, frame: bytes) -> tuple[int, int, float, int] | None:
+        """``(stream, seq, t, counter)`` of a frame this end sent (unchecked), or None."""
+        if len(frame) < wire.MIN_SIZE:
+            return None
+        _, _, _, stream, seq, t, _, _, _, counter, _ = wire._HEADER.unpack_from(frame)
+        return stream, seq, t, counter
+
+    def forge(self, kind: str, stream: int, seq: int, t: float, values, counter: int, *, signed: bool,
+              u_applied=()) -> bytes:
+        """A frame as a sender would make it; ``signed`` with the link key (a faulty sender, not an attacker)."""
+        key = self.transport.key if signed else None
+        raw = wire.pack_raw(wire.KIND_CODES[kind], stream, seq % 2**64, t, values, u_applied=u_applied,
+                            counter=counter, key=key)
+        if not signed and self.transport.key is not None:  # an attacker's guess at a MAC
+            raw = wire.pack_raw(wire.KIND_CODES[kind], stream, seq % 2**64, t, values, u_applied=u_applied,
+                                counter=counter, key=b"\0" * 32)
+        return raw
+
+    def count(self, frame: bytes) -> int:
+        """The number of values in a frame this end sent."""
+        return wire._HEADER.unpack_from(frame)[6]
+
+    def garbage(self, rng) -> bytes:
+        return bytes(rng.integers(0, 256, int(rng.integers(1, 64)), dtype=np.uint8))  # under the size cap
 
 
 def status_json(status: dict) -> bytes:
