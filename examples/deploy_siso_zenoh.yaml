@@ -28,7 +28,9 @@ transport:
   mode: client                     # connect to a zenohd router (docs/deploy.md, "Zenoh router")
   connect: [tcp/127.0.0.1:7447]    # the router(s); several devices share one, each its own prefix
   multicast_scouting: false        # plant networks: no discovery by multicast
-  # Without a router: mode: peer and listen: [tcp/0.0.0.0:7447]; the plant gateway connects here.
+  # Without a router: mode: peer and listen: [tcp/127.0.0.1:7447] (or this device's plant-network
+  # address; never 0.0.0.0); the plant gateway connects here.  Router: neuroctl router.
+  # TLS / access control: zenoh_config: FILE.json5; link MAC: auth: {key_file: FILE} (docs/deploy.md)
 
 # Optional input limits, each only tighter than the manifest's (looser is an error).  Enforced at
 # one point after the model: the rate limit around the last input, then the bounds.

@@ -77,3 +77,40 @@ def test_the_shipped_examples_transport_sections_build(example):
     data = yaml.safe_load((Path(__file__).parents[1] / "examples" / example).read_text())
     t = build(data["transport"])
     assert t.role == "controller"
+
+
+def test_link_key_and_zenoh_config_are_read_relative_to_the_deploy_file(tmp_path):
+    import os
+
+    from neuroctl.runtime.yamlconf import UserError
+
+    key = tmp_path / "link.key"
+    key.write_bytes(os.urandom(32))
+    key.chmod(0o600)
+    (tmp_path / "zenoh.json5").write_text("{ transport: { link: { tls: { enable_mtls: true } } } }")
+    deploy = str(tmp_path / "deploy.yaml")
+    t = transport_from_config(Section({"kind": "zenoh", "auth": {"key_file": "link.key"},
+                                       "zenoh_config": "zenoh.json5"}, deploy, "transport."), "controller", 1, 1)
+    assert t.key == key.read_bytes() and t.config_file == str(tmp_path / "zenoh.json5")
+    c = transport_from_config(Section({"kind": "can", "auth": {"key_file": str(key)}}, deploy, "transport."),
+                              "plant", 3, 3)
+    assert c.key == key.read_bytes() and c.capacity == 3
+    with pytest.raises(ConfigError, match="at most 3 inputs and outputs for CAN with a link key"):
+        transport_from_config(Section({"kind": "can", "auth": {"key_file": str(key)}}, deploy, "transport."),
+                              "plant", 2, 4)
+    key.chmod(0o644)
+    with pytest.raises(UserError, match="lets other users read the key"):
+        transport_from_config(Section({"kind": "zenoh", "auth": {"key_file": "link.key"}}, deploy, "transport."),
+                              "controller", 1, 1)
+    (tmp_path / "short.key").write_bytes(b"123")
+    (tmp_path / "short.key").chmod(0o600)
+    for name, why in (("short.key", "expected exactly 32 bytes"), ("none.key", "cannot read it")):
+        with pytest.raises(UserError, match=why):
+            transport_from_config(Section({"kind": "zenoh", "auth": {"key_file": name}}, deploy, "transport."),
+                                  "controller", 1, 1)
+    with pytest.raises(ConfigError, match="an existing Zenoh JSON5"):
+        transport_from_config(Section({"kind": "zenoh", "zenoh_config": "nope.json5"}, deploy, "transport."),
+                              "controller", 1, 1)
+    with pytest.raises(ConfigError, match="unknown|key_fil"):
+        transport_from_config(Section({"kind": "zenoh", "auth": {"key_fil": "x"}}, deploy, "transport."),
+                              "controller", 1, 1)
