@@ -13,6 +13,7 @@ import time
 
 import pytest
 from neuroctl.runtime import wire
+from neuroctl.runtime.transport.errors import TransportOpenError
 from neuroctl.runtime.transport.zenoh_transport import ZenohTransport
 from transport_helpers import free_endpoint, until
 
@@ -137,6 +138,8 @@ def test_mutual_tls_and_access_control_deliver_only_what_a_role_may_put(router):
         # The operator holds a valid certificate, but may put only set points: its forged u is not delivered.
         op = party(tmp, ca, "operator", "operator", ep)
         op.open()
+        sp = until(lambda: (op.send("setpoint", 0, 0.0, [2.0]), ctrl.recv(0.2))[1], 20, "the operator's set point")
+        assert sp.kind == "setpoint"                  # connected, and allowed its own key ...
         raw = op._session.declare_publisher(f"{PREFIX}/u")
         for seq in range(1, 30):
             raw.put(wire.encode("u", seq, 0.0, [100.0], stream=0xBAD, counter=seq))
@@ -148,11 +151,8 @@ def test_mutual_tls_and_access_control_deliver_only_what_a_role_may_put(router):
         # A client whose certificate another CA signed does not even get a session.
         other = make_ca(tmp, "other-ca")
         intruder = party(tmp, other, "operator", "intruder", ep, ca_pem=tmp / "site-ca.pem")
-        intruder.open()  # Zenoh retries the connection in the background; nothing is routed
-        for seq in range(1, 10):
-            intruder._session.put(f"{PREFIX}/y", wire.encode("y", seq, 0.0, [9.0], stream=0xBAD, counter=seq))
-        assert ctrl.recv(1.0) is None
-        intruder.close()
+        with pytest.raises(TransportOpenError, match="Unable to connect"):
+            intruder.open()
     finally:
         plant.close()
         ctrl.close()
