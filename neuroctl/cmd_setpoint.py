@@ -74,7 +74,14 @@ def main(args: argparse.Namespace) -> int:
                       f"{args.timeout:g} s; nothing sent", file=sys.stderr)
                 return 1
             time.sleep(0.1)  # Zenoh may report the match a moment before the route carries data
-        transport.send("setpoint", 0, time.time(), values)
+        # A controller that already hears another operator adopts a new stream only after a few
+        # consecutive in-order frames (docs/protocol.md, "Streams and takeover"): send the same
+        # set point that many times; a controller that took the first takes the others as repeats.
+        from neuroctl.runtime.transport.sequence import ADOPT_AFTER
+
+        for seq in range(ADOPT_AFTER):
+            transport.send("setpoint", seq, time.time(), values)
+            time.sleep(0.01)
         where = f"{args.prefix}/setpoint" if args.transport == "zenoh" else f"{args.can_channel} node {args.node_id}"
         print(f"sent set point {values} on {where}", file=sys.stderr)
         if args.status:
