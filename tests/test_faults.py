@@ -80,3 +80,20 @@ def test_can_a_stalled_plant_is_seen_within_three_samples():
     assert 0 < stall["fallback_entered_after_samples"] <= 3
     assert stall["fallback_left_after_samples"] <= 1
     assert res.report["runs"][0]["bound_violations"] == 0
+
+
+def test_bad_fault_link_key_and_limit_options_are_one_line_errors(tmp_path):
+    import subprocess
+    import sys
+
+    short = tmp_path / "short.key"
+    short.write_bytes(b"x" * 5)
+    short.chmod(0o600)
+    sil_args = ["sil", "--plant", "siso", "--model", str(MODEL), "--transport", "can", "--setpoint", "5"]
+    for args, why in ((sil_args + ["--faults", "bogus=1"], "is not KIND=VALUE"),
+                      (sil_args + ["--link-key", str(short)], "expected exactly 32 bytes"),
+                      (["sim", "--plant", "siso", "--transport", "can", "--can-interface", "virtual",
+                        "--u-limits", "5"], "expected LO:HI")):
+        out = subprocess.run([sys.executable, "-m", "neuroctl", *args], capture_output=True, text=True, timeout=120)
+        assert out.returncode == 2 and "Traceback" not in out.stderr, out.stderr
+        assert len(out.stderr.strip().splitlines()) == 1 and why in out.stderr, out.stderr
