@@ -6,9 +6,11 @@ file's sha256 must match, and the graph's input/output names, element type and s
 ones the manifest promises.  Errors are ``ConfigError`` naming the manifest file, the key, the
 value found and what was expected.
 
-Only onnxruntime reads the graph (its session metadata plus one trial inference); the ``onnx``
-package is a training-side dependency that an edge device does not have.  The opset and the
-"no external data" rule are read from the file's protobuf framing with a few lines of code here.
+Only onnxruntime reads the graph: its session gives the inputs and outputs with their shapes and
+element types, and the model metadata (the embedded manifest, opset included, which must equal
+the sidecar); one trial inference settles symbolic dimensions.  The session is built from the
+hashed bytes, so a graph that keeps tensors in external files cannot load and is refused.  The
+``onnx`` package is a training-side dependency that an edge device does not have.
 
 The ONNX file also carries its manifest in ``metadata_props`` (``embedded_metadata`` says which
 keys), so a model file describes itself without its sidecar; the runtime refuses a pair that
@@ -282,24 +284,18 @@ def read_model_bytes(manifest: Manifest) -> bytes:
 
 
 def verify_model_file(manifest: Manifest) -> bytes:
-    """The ONNX file's bytes, after checking it exists, has the manifest's sha256, opset and no external data."""
+    """The ONNX file's bytes, after checking that it exists and has the manifest's sha256."""
     key = "model_file"
-    blob = read_model_bytes(manifest)
+    try:
+        blob = manifest.model_path.read_bytes()
+    except OSError as exc:
+        raise manifest.error(key, manifest.model_path.name,
+                             f"an ONNX file beside the manifest ({manifest.model_path}: {exc.strerror})") from None
     digest = hashlib.sha256(blob).hexdigest()
     if digest != manifest.sha256:
         raise manifest.error("sha256", manifest.sha256,
                              f"the sha256 of {manifest.model_path.name}, which is {digest} "
                              "(the model file was changed or replaced; re-export it or fix the manifest)")
-    try:
-        opsets, external = _scan_onnx(blob)
-    except ValueError as exc:
-        raise manifest.error(key, manifest.model_path.name, f"an ONNX model file ({exc})") from None
-    graph_opset = opsets.get("", opsets.get("ai.onnx"))
-    if graph_opset != manifest.opset:
-        raise manifest.error("onnx.opset", manifest.opset, f"the graph's opset, which is {graph_opset}")
-    if external:
-        raise manifest.error(key, manifest.model_path.name,
-                             "a self-contained graph; it stores tensors as external data: " + ", ".join(external[:5]))
     return blob
 
 
@@ -330,7 +326,8 @@ def open_verified_session(manifest: Manifest, *, intra_op_threads: int = 1,
         sess = ort.InferenceSession(blob, opts, providers=["CPUExecutionProvider"])
     except Exception as exc:  # noqa: BLE001 - onnxruntime raises several unrelated types
         raise manifest.error("model_file", manifest.model_path.name,
-                             f"a graph onnxruntime can load ({type(exc).__name__}: {str(exc)[:200]})") from None
+                             "a self-contained graph onnxruntime can load (no external data) "
+                             f"({type(exc).__name__}: {str(exc)[:200]})") from None
     check_session_io(manifest, sess)
     check_embedded_manifest(manifest, sess.get_modelmeta().custom_metadata_map)
     return sess
@@ -438,88 +435,6 @@ def _check_shape(manifest: Manifest, key: str, shape: list, want: list[int], whi
         if isinstance(dim, int) and dim >= 0 and dim != w:
             raise manifest.error(key, want, f"the graph's {which} shape [batch, {', '.join(map(str, want))}]; "
                                             f"the graph has {shape}")
-
-
-def _varint(buf: memoryview, i: int) -> tuple[int, int]:
-    shift = result = 0
-    while True:
-        if i >= len(buf):
-            raise ValueError("truncated protobuf")
-        b = buf[i]
-        i += 1
-        result |= (b & 0x7F) << shift
-        if not b & 0x80:
-            return result, i
-        shift += 7
-        if shift > 63:
-            raise ValueError("bad varint")
-
-
-def _fields(buf: memoryview):
-    """(field number, wire type, value) of one protobuf message; length-delimited values as memoryview."""
-    i = 0
-    while i < len(buf):
-        key, i = _varint(buf, i)
-        num, wire = key >> 3, key & 7
-        if wire == 0:
-            value, i = _varint(buf, i)
-        elif wire == 1:
-            value, i = buf[i:i + 8], i + 8
-        elif wire == 2:
-            n, i = _varint(buf, i)
-            if i + n > len(buf):
-                raise ValueError("truncated protobuf")
-            value, i = buf[i:i + n], i + n
-        elif wire == 5:
-            value, i = buf[i:i + 4], i + 4
-        else:
-            raise ValueError(f"unsupported protobuf wire type {wire}")
-        yield num, wire, value
-
-
-# onnx.proto field numbers: ModelProto.graph = 7, .opset_import = 8; OperatorSetIdProto.domain = 1,
-# .version = 2; GraphProto.initializer = 5, .node = 1; NodeProto.attribute = 5; AttributeProto.t = 5;
-# TensorProto.name = 8, .data_location = 14 (1 = EXTERNAL).
-def _scan_onnx(blob: bytes) -> tuple[dict[str, int], list[str]]:
-    """Opsets by domain and the names of tensors stored as external data."""
-    opsets: dict[str, int] = {}
-    external: list[str] = []
-    graph = None
-    for num, wire, value in _fields(memoryview(blob)):
-        if num == 8 and wire == 2:
-            domain, version = "", None
-            for n2, w2, v2 in _fields(value):
-                if n2 == 1 and w2 == 2:
-                    domain = bytes(v2).decode("utf-8", "replace")
-                elif n2 == 2 and w2 == 0:
-                    version = v2
-            if version is not None:
-                opsets[domain] = version
-        elif num == 7 and wire == 2:
-            graph = value
-    if graph is None or not opsets:
-        raise ValueError("no graph or no opset_import found")
-
-    def tensor(v: memoryview) -> None:
-        name, location = "?", 0
-        for n, w, x in _fields(v):
-            if n == 8 and w == 2:
-                name = bytes(x).decode("utf-8", "replace")
-            elif n == 14 and w == 0:
-                location = x
-        if location == 1:
-            external.append(name)
-
-    for num, wire, value in _fields(graph):
-        if num == 5 and wire == 2:
-            tensor(value)
-        elif num == 1 and wire == 2:  # Constant nodes carry tensors in attributes
-            for n2, w2, v2 in _fields(value):
-                if n2 == 5 and w2 == 2:
-                    for n3, w3, v3 in _fields(v2):
-                        if n3 == 5 and w3 == 2:
-                            tensor(v3)
-    return opsets, external
 
 
 # --- the plant -------------------------------------------------------------------------------

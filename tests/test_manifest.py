@@ -90,11 +90,24 @@ def test_tensor_names_must_match(model: Path):
 
 
 def test_opset_must_match_the_graph(model: Path):
+    # The graph's opset travels in its embedded manifest; onnxruntime refuses opsets it lacks.
     edit(model, lambda d: d["onnx"].update(opset=18))
-    refused(model, "'onnx.opset'", "which is 17")
+    refused(model, "'onnx.opset'", "17, the value embedded")
     edit(model, lambda d: d["onnx"].update(opset=11))
     with pytest.raises(ConfigError, match=">= 17"):
         load_manifest(model)
+
+
+def test_a_graph_with_external_data_is_refused(model: Path):
+    import onnx
+    from neuroctl.runtime.manifest import sha256_file
+
+    graph = onnx.load(str(model))
+    onnx.save_model(graph, str(model), save_as_external_data=True, all_tensors_to_one_file=True,
+                    location="weights.bin", size_threshold=0)
+    assert (model.parent / "weights.bin").is_file()
+    edit(model, lambda d: d.update(sha256=sha256_file(model)))
+    refused(model, "'model_file'", "self-contained graph", "no external data")
 
 
 @pytest.mark.parametrize("where,key,value,expect", [
