@@ -29,13 +29,23 @@ test: $(DEV_VENV)/.installed
 lint: $(DEV_VENV)/.installed
 	$(DEV_VENV)/bin/ruff check .
 
-# The edge device's environment: only the runtime extra.  `neuroctl run --help` must work and
-# torch must be absent.
+# The runtime's own tests: they import no torch, scipy or python-control (their ONNX models are
+# built with onnx.helper), so they run where only the runtime is installed.
+RUNTIME_TESTS := tests/test_rules.py tests/test_features.py tests/test_wire.py tests/test_can_transport.py \
+	tests/test_zenoh_transport.py tests/test_transport_config.py tests/test_manifest.py tests/test_deploy.py \
+	tests/test_controller.py tests/test_loop.py tests/test_loop_can.py tests/test_loop_zenoh.py \
+	tests/test_cmd_run.py tests/test_keygen.py tests/test_plant_spec_errors.py
+
+# The edge device's environment: the runtime extra (plus pytest and onnx for its tests).
+# `neuroctl run --help` must work, torch, scipy and python-control must be absent, and the
+# runtime's tests must pass there.
 check-runtime-only: $(RUNTIME_VENV)/.installed
 	$(RUNTIME_VENV)/bin/neuroctl run --help > /dev/null
-	@if $(RUNTIME_VENV)/bin/python -c "import torch" 2>/dev/null; then \
-		echo "torch is importable in the runtime-only environment"; exit 1; fi
-	@echo "runtime-only environment: 'neuroctl run --help' works, torch absent"
+	@for m in torch scipy control; do \
+		if $(RUNTIME_VENV)/bin/python -c "import $$m" 2>/dev/null; then \
+			echo "$$m is importable in the runtime-only environment"; exit 1; fi; done
+	$(RUNTIME_VENV)/bin/python -m pytest -q -p no:cacheprovider $(RUNTIME_TESTS)
+	@echo "runtime-only environment: 'neuroctl run --help' works, torch/scipy/control absent, runtime tests pass"
 
 bench: $(DEV_VENV)/.installed
 	$(DEV_VENV)/bin/python bench/bench_controller_step.py
@@ -68,7 +78,7 @@ $(DEMO_VENV)/.installed: pyproject.toml
 
 $(RUNTIME_VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(RUNTIME_VENV)
-	$(RUNTIME_VENV)/bin/pip install $(PIP_FLAGS) -e '.[runtime]'
+	$(RUNTIME_VENV)/bin/pip install $(PIP_FLAGS) -e '.[runtime-test]'
 	@touch $@
 
 clean:
