@@ -48,7 +48,7 @@ CONTROLLERS = {
     "LSTM-only": "exported_models/paper_machine_lstm.onnx",
 }
 MODELS = [k for k in CONTROLLERS if k != "MPC teacher"]
-# [ADCHEM 2018] Table 1 (methods.md): (MSE, OE) per set point; None = "no convergence".
+# [ADCHEM 2018] Table 1: (MSE, OE) per set point; None = "no convergence".
 PUBLISHED = {
     "LSTMSNN": {2: (0.06, 0.01), 5: (0.078, 0.01), 10: (0.01, 0.01)},
     "NN-only": {2: (0.07, 0.23), 5: (0.53, 0.7), 10: (2.21, 1.3)},

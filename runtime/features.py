@@ -154,5 +154,3 @@ class History:
         self.buf = self._views[self._start]
         return self.buf
 
-    def peek_e_int(self) -> np.ndarray:
-        return np.array(self._e_int)

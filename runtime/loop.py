@@ -140,7 +140,6 @@ class ControlLoop:
         self._jitter_n = 0
         self.last_step_us = self.max_step_us = 0.0
         self._y: np.ndarray | None = None
-        self._y_t = 0.0
         self._y_wall = 0.0
         self._start_wall = time.monotonic()
 
@@ -261,7 +260,7 @@ class ControlLoop:
                 return self._reject("y_length")
             if not np.all(np.isfinite(values)):
                 return self._reject("y_nonfinite")
-            self._y, self._y_t, self._y_wall = values, s.t, now
+            self._y, self._y_wall = values, now
             return True
         if s.kind == "setpoint":
             why = self.setpoint.offer(values)

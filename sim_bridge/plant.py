@@ -21,7 +21,7 @@ from numpy.typing import ArrayLike
 def _element_to_discrete_tf(el: TransferElement, ts: float, continuous: bool) -> tuple[np.ndarray, np.ndarray]:
     num, den = np.array(el.num), np.array(el.den)
     if continuous:
-        import control  # python-control: the issue asks for its zoh c2d, and it is the reference
+        import control  # python-control's zoh c2d: the reference discretisation
 
         g = control.c2d(control.tf(num, den), ts, method="zoh")
         num, den = np.array(g.num[0][0], dtype=float), np.array(g.den[0][0], dtype=float)

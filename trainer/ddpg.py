@@ -174,7 +174,7 @@ PAPER = DDPGConfig()
 # The presets: the paper's algorithm with the deviations docs/ddpg.md measures.  Why each:
 PRESETS: dict[str, DDPGConfig] = {
     "paper": PAPER,
-    # siso: the four changes of the calibration notes together (methods.md), each measured alone
+    # siso: four changes from the paper together, each measured alone
     # in docs/ddpg.md: no batch norm; OU sigma 0.3 -> 0.05; error feature x10; inversion only
     # outside the bounds (the full rule tilts the steady-state map towards mid-range).  The
     # author's critic rate 1e-3 (1e-4 was slower).
@@ -341,7 +341,7 @@ def invert_gradients(grad: torch.Tensor, action: torch.Tensor, p_min: torch.Tens
              nearer bound, outside it inverts the push further out.
     outside: the same factor only where a is already outside [p_min, p_max]; inside, the critic's
              gradient is used unchanged (the full rule's asymmetric damping tilts a noisy policy
-             towards mid-range, methods.md).
+             towards mid-range, docs/ddpg.md).
     none:    grad unchanged.
     """
     if mode == "none":

@@ -1,4 +1,4 @@
-"""Set-point sequences for the MPC teacher's closed-loop data sets (methods.md, "Training data").
+"""Set-point sequences for the MPC teacher's closed-loop data sets (docs/imitation.md).
 
 Three families, each a function ``(n, rng, spec) -> (n, n_y)``:
 

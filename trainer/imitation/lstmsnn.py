@@ -52,7 +52,6 @@ ACTION_KIND = "increment"
 LSTM_HIDDEN = (20, 50)
 NN_HIDDEN = (20, 40)
 RIDGE = 1e-7  # only regularises the exact collinearity e[j] = e[k] + dsp[j] - dy[j]; 1e-3 attenuated the fit (docs)
-LINEAR_PATH_LR_SCALE = 0.1  # its learning rate relative to the branches' (it starts at an optimum)
 
 
 class LSTMSNNPolicy(nn.Module):
@@ -77,7 +76,8 @@ class LSTMSNNPolicy(nn.Module):
                                 nn.Linear(nn_hidden[0], nn_hidden[1], bias=False), nn.Tanh())
         # Learned combination: one linear layer over [LSTM branch, NN branch, linear path], held
         # as two blocks of its weight matrix so that the linear-path block, which starts at its
-        # ridge-regression optimum, can be given a smaller learning rate (LINEAR_PATH_LR_SCALE).
+        # ridge-regression optimum, can be given a smaller learning rate (the trainer's
+        # ``linear_path_lr_scale``).
         self.n_lin = window * n_feat
         self.combine = nn.Linear(lstm_hidden[1] + nn_hidden[1], n_u, bias=False)
         self.linear_path = nn.Linear(self.n_lin, n_u, bias=False)

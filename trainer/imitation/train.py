@@ -238,7 +238,7 @@ def loss_plot_path(out: Path) -> Path:
 def train_imitation(arch: str, plant_name: str, data: list[str], out: str, hp: Hyperparameters,
                     device_name: str = "auto", command: str = "") -> dict:
     """The whole job: returns the manifest's training metrics."""
-    torch.set_num_threads(1)  # 2 threads were 10-150x slower for these small batches (methods.md)
+    torch.set_num_threads(1)  # 2 threads were 10-150x slower for these small batches on 2 cores
     t0 = time.perf_counter()
     torch.manual_seed(hp.seed)
     np.random.seed(hp.seed)
