@@ -26,6 +26,7 @@ COMMANDS = [
     ("keygen", "neuroctl.cmd_keygen"),
     ("sign", "neuroctl.cmd_sign"),
     ("router", "neuroctl.cmd_router"),
+    ("monitor", "neuroctl.cmd_monitor"),
 ]
 
 EPILOG = """\
@@ -37,6 +38,7 @@ typical workflow:
   neuroctl eval --plant paper_machine --model exported_models/paper_machine_lstmsnn.onnx --setpoint 2 5 10
   neuroctl sil --plant siso --model exported_models/siso_ddpg.onnx --transport zenoh --setpoint 5
   neuroctl run --config deploy.yaml                    the edge runtime
+  neuroctl monitor --config deploy.yaml                live trends and set points in a browser
 
 'neuroctl COMMAND --help' explains each command.
 """
@@ -91,7 +93,8 @@ def main(argv: list[str] | None = None) -> int:
     except ModuleNotFoundError as exc:
         extra = {"torch": "train", "osqp": "train", "gymnasium": "train", "scipy": "sim", "control": "sim",
                  "onnxruntime": "runtime", "zenoh": "runtime", "can": "runtime", "cantools": "runtime",
-                 "matplotlib": "sim", "tqdm": "train", "cryptography": "runtime"}.get((exc.name or "").split(".")[0])
+                 "matplotlib": "sim", "tqdm": "train", "cryptography": "runtime",
+                 "aiohttp": "monitor"}.get((exc.name or "").split(".")[0])
         if extra is None:
             raise
         print(f"neuroctl {args.command}: error: this command needs '{exc.name}', which is not installed; "

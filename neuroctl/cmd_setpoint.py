@@ -19,7 +19,13 @@ set point is not sent into the void; with --status it then prints the controller
 record as JSON (Zenoh: the full record; CAN: the NC_STATUS summary).  Exit status 1 when no
 controller or no status record was seen within --timeout.
 
+With --config DEPLOY.yaml the transport, the number of outputs and the set-point limits come from
+the controller's deploy file: a set point outside setpoint.min/max is refused here with the reason
+(exit 2, nothing sent), by the very rule the controller applies ('neuroctl monitor' uses the same
+check for its page).
+
 examples:
+  neuroctl setpoint --config examples/deploy_siso_zenoh.yaml 5   # checked against the deploy file
   neuroctl setpoint 5                                        # the local controller, prefix neuroctl
   neuroctl setpoint --prefix neuroctl/siso --status 5
   neuroctl setpoint --prefix plant/line1 --mode client --connect tcp/192.168.1.10:7447 2.5,2
@@ -32,57 +38,48 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     from neuroctl.transport_args import add_transport_arguments
 
     p.add_argument("value", metavar="VALUE[,VALUE]", help="the set point: one number per output, comma-separated")
+    p.add_argument("--config", default=None, metavar="DEPLOY.yaml",
+                   help="the controller's deploy file: transport, outputs and set-point limits from it "
+                        "(the transport options are then not used)")
     add_transport_arguments(p, default="zenoh")
     p.add_argument("--status", action="store_true", help="print the controller's next status record (JSON)")
     p.add_argument("--timeout", type=float, default=5.0, metavar="S",
                    help="how long to wait for a controller / a status record (default 5 s)")
 
 
-def parse_values(text: str) -> list[float]:
-    import math
-
-    from neuroctl.runtime.yamlconf import UserError
-
-    try:
-        values = [float(v) for v in text.split(",")]
-    except ValueError:
-        raise UserError(f"set point {text!r} is not a number or a comma-separated tuple of numbers") from None
-    if not all(math.isfinite(v) for v in values):
-        raise UserError(f"set point {text!r} must be finite")
-    return values
-
-
 def main(args: argparse.Namespace) -> int:
     import json
     import sys
-    import time
 
+    from neuroctl.operator import NoController, SetpointSender, check_setpoint, parse_values
     from neuroctl.runtime.yamlconf import UserError
-    from neuroctl.transport_args import make_transport
 
     values = parse_values(args.value)
     if not args.timeout > 0:
         raise UserError(f"--timeout must be > 0, got {args.timeout}")
-    # The operator does not know the plant: n_y is what it was given; the controller checks it.
-    transport = make_transport(args, "operator", 1, len(values))
+    if args.config is not None:
+        from neuroctl.operator import operator_transport
+        from neuroctl.runtime.deploy import load_deploy
+
+        cfg = load_deploy(args.config, verify_model=False)
+        refusal = check_setpoint(values, cfg.setpoint, cfg.plant.outputs if cfg.plant else cfg.manifest.outputs)
+        if refusal is not None:
+            raise UserError(f"set point {values} refused by {args.config}'s setpoint section: {refusal}")
+        transport = operator_transport(cfg)
+        where = _where(transport)
+    else:
+        from neuroctl.transport_args import make_transport
+
+        # The operator does not know the plant: n_y is what it was given; the controller checks it.
+        transport = make_transport(args, "operator", 1, len(values))
+        where = _where(transport)
     transport.open()
     try:
-        wait = getattr(transport, "wait_for_subscribers", None)
-        if wait is not None:
-            if not wait("setpoint", args.timeout):
-                print(f"neuroctl setpoint: no controller subscribed to {args.prefix}/setpoint within "
-                      f"{args.timeout:g} s; nothing sent", file=sys.stderr)
-                return 1
-            time.sleep(0.1)  # Zenoh may report the match a moment before the route carries data
-        # A controller that already hears another operator adopts a new stream only after a few
-        # consecutive in-order frames (docs/protocol.md, "Streams and takeover"): send the same
-        # set point that many times; a controller that took the first takes the others as repeats.
-        from neuroctl.runtime.transport.sequence import ADOPT_AFTER
-
-        for seq in range(ADOPT_AFTER):
-            transport.send("setpoint", seq, time.time(), values)
-            time.sleep(0.01)
-        where = f"{args.prefix}/setpoint" if args.transport == "zenoh" else f"{args.can_channel} node {args.node_id}"
+        try:
+            SetpointSender(transport).send(values, args.timeout)
+        except NoController as exc:
+            print(f"neuroctl setpoint: {exc}", file=sys.stderr)
+            return 1
         print(f"sent set point {values} on {where}", file=sys.stderr)
         if args.status:
             record = transport.recv_status(args.timeout)
@@ -93,3 +90,10 @@ def main(args: argparse.Namespace) -> int:
     finally:
         transport.close()
     return 0
+
+
+def _where(transport) -> str:
+    prefix = getattr(transport, "prefix", None)
+    if prefix is not None:
+        return f"{prefix}/setpoint"
+    return f"{transport.channel} node {transport.node_id}"

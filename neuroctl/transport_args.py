@@ -15,15 +15,18 @@ FLAGS = {"kind": "--transport", "type": "--transport", "prefix": "--prefix", "li
          "node_id": "--node-id", "zenoh_config": "--zenoh-config", "auth.key_file": "--link-key"}
 
 
-def add_transport_arguments(p: argparse.ArgumentParser, *, default: str | None = None) -> None:
+def add_transport_arguments(p: argparse.ArgumentParser, *, default: str | None = None,
+                            zenoh_listen_flag: str = "--listen") -> None:
+    """The transport options; ``zenoh_listen_flag`` renames Zenoh's --listen where a command needs that name."""
     p.add_argument("--transport", choices=("zenoh", "can"), default=default, required=default is None,
                    help="how samples travel" + (f" (default {default})" if default else ""))
     z = p.add_argument_group("Zenoh (docs/protocol.md)")
     z.add_argument("--prefix", default="neuroctl", help="key-expression prefix of the loop (default neuroctl)")
     z.add_argument("--connect", action="append", default=None, metavar="ENDPOINT",
                    help="endpoint to connect to, repeatable (default tcp/127.0.0.1:7447, the local controller)")
-    z.add_argument("--listen", action="append", default=None, metavar="ENDPOINT",
+    z.add_argument(zenoh_listen_flag, dest="listen", action="append", default=None, metavar="ENDPOINT",
                    help="endpoint to listen on, repeatable (default: none)")
+    p.set_defaults(_zenoh_listen_flag=zenoh_listen_flag)
     z.add_argument("--mode", choices=("peer", "client"), default="peer",
                    help="Zenoh session mode; 'client' with --connect to a router (default peer)")
     z.add_argument("--zenoh-config", default=None, metavar="FILE.json5",
@@ -63,5 +66,5 @@ def make_transport(args: argparse.Namespace, role: str, n_u: int, n_y: int):
     try:
         return transport_from_config(Section(transport_section(args), "<command line>"), role, n_u, n_y)
     except ConfigError as exc:
-        flag = FLAGS.get(exc.key, exc.key)
+        flag = getattr(args, "_zenoh_listen_flag", "--listen") if exc.key == "listen" else FLAGS.get(exc.key, exc.key)
         raise UserError(f"{flag} {exc.value!r}: expected {exc.expected}") from None

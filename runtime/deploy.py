@@ -65,6 +65,19 @@ class SetpointLimits:
     max_rate: np.ndarray
     initial: np.ndarray | None = None   # in force before the first set point message; None: hold
 
+    def refusal(self, values: np.ndarray) -> str | None:
+        """Why the loop refuses ``values`` as a set point (its status counter name), or None.
+
+        The rate is not a refusal: the loop ramps towards an accepted set point at ``max_rate``.
+        """
+        if values.shape != self.y_min.shape:
+            return "setpoint_length"
+        if not np.all(np.isfinite(values)):
+            return "setpoint_nonfinite"
+        if np.any(values < self.y_min) or np.any(values > self.y_max):
+            return "setpoint_range"
+        return None
+
 
 @dataclass(frozen=True)
 class FallbackConfig:

@@ -51,7 +51,9 @@ the end; all plain JSON types):
     steps, model_steps, fallback_steps {reason: n}, fallback_entries, stale_periods,
     deadline_misses, jitter_us {last, mean, max} (periodic), last_step_us, max_step_us,
     rejected {transport: {...}, loop: {...}, core: {...}}, limited {rate, bounds}, received, sent,
-    link {lost, restarts, resent, send_errors} (or null), u, y, setpoint, setpoint_target, uptime_s
+    link {lost, restarts, resent, send_errors} (or null), u, y, setpoint, setpoint_target, uptime_s,
+    t (sample time of the last step), ts, limits {u_min, u_max, du_max, setpoint_min, setpoint_max,
+    setpoint_max_rate}
 """
 
 from __future__ import annotations
@@ -98,13 +100,9 @@ class SetpointFilter:
 
     def offer(self, values: np.ndarray) -> str | None:
         """Accept a new target, or return why not."""
-        lim = self.limits
-        if values.shape != lim.y_min.shape:
-            return "setpoint_length"
-        if not np.all(np.isfinite(values)):
-            return "setpoint_nonfinite"
-        if np.any(values < lim.y_min) or np.any(values > lim.y_max):
-            return "setpoint_range"
+        why = self.limits.refusal(values)
+        if why is not None:
+            return why
         self.target = values.astype(float, copy=True)
         if self.in_force is None:
             self.in_force = self.target.copy()
@@ -132,6 +130,7 @@ class ControlLoop:
     def _reset_state(self) -> None:
         self.setpoint = SetpointFilter(self.cfg.setpoint, self.cfg.timing.ts)
         self.steps = 0
+        self.t: float | None = None   # the core's sample time of the last step
         self.stale = False
         self.stale_periods = 0
         self.deadline_misses = 0
@@ -214,7 +213,7 @@ class ControlLoop:
                 else:
                     u = core.update(self._y, sp, t)
             send("u", k, time.time(), u)
-            self._record_step(t0)
+            self._record_step(t0, t)
             k += 1
             deadline += period
             self._maybe_status(clock())
@@ -234,7 +233,7 @@ class ControlLoop:
                 sp = self.setpoint.advance()
                 u = core.fallback(sample.t, NO_SETPOINT) if sp is None else core.update(self._y, sp, sample.t)
                 send("u", sample.seq, sample.t, u)
-                self._record_step(t0)
+                self._record_step(t0, sample.t)
             elif now - self._y_wall > stale_wall:
                 # Nothing to answer, so nothing is sent; flagged so the operator sees it.
                 self._mark_stale(True)
@@ -284,8 +283,9 @@ class ControlLoop:
         if us > self._jitter_max:
             self._jitter_max = us
 
-    def _record_step(self, t0_ns: int) -> None:
+    def _record_step(self, t0_ns: int, t: float) -> None:
         self.steps += 1
+        self.t = t
         us = (time.perf_counter_ns() - t0_ns) / 1e3
         self.last_step_us = us
         if us > self.max_step_us:
@@ -347,4 +347,15 @@ class ControlLoop:
             "setpoint": None if sp is None else sp.tolist(),
             "setpoint_target": None if target is None else target.tolist(),
             "uptime_s": round(time.monotonic() - self._start_wall, 3),
+            "t": self.t,
+            "ts": self.cfg.timing.ts,
+            "limits": self._limits_record(),
         }
+
+    def _limits_record(self) -> dict[str, list]:
+        """The limits in force, so that an operator client can draw and check them without the deploy file."""
+        lim, sp = self.core.limits, self.cfg.setpoint
+        return {"u_min": lim.u_min.tolist(), "u_max": lim.u_max.tolist(), "du_max": lim.du_max.tolist(),
+                "setpoint_min": sp.y_min.tolist(), "setpoint_max": sp.y_max.tolist(),
+                # null where the set point is not ramped (inf): the status JSON is strict
+                "setpoint_max_rate": [r if math.isfinite(r) else None for r in sp.max_rate.tolist()]}

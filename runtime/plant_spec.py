@@ -25,7 +25,7 @@ PLANTS_DIR = Path(__file__).parent / "plants"
 MODEL_TYPES = ("discrete_tf", "continuous_tf", "state_space")
 TOP_KEYS = (
     "name", "description", "ts", "inputs", "outputs", "model", "input_bounds", "output_range",
-    "noise", "gain_scale", "y0",
+    "noise", "gain_scale", "y0", "units",
 )
 
 
@@ -62,6 +62,9 @@ class PlantSpec:
     gain_scale: np.ndarray
     y0: np.ndarray
     source: str = field(default="")
+    # Engineering units per signal, for labels only ("" where the description gives none).
+    input_units: tuple[str, ...] = ()
+    output_units: tuple[str, ...] = ()
 
     @property
     def n_u(self) -> int:
@@ -156,12 +159,17 @@ def parse_plant_spec(data: dict[str, Any], file: str | Path) -> PlantSpec:
     if np.any(gain <= 0):
         raise top.error("gain_scale", gain.tolist(), "positive gain factors")
     y0 = np.array(top.get_vector("y0", n_y, 0.0))
+    units = top.section("units", {})
+    units.unknown_keys(("inputs", "outputs"))
+    input_units = _units(units, "inputs", n_u)
+    output_units = _units(units, "outputs", n_y)
 
     return PlantSpec(
         name=name, description=top.get_str("description", ""), ts=ts, inputs=inputs,
         outputs=outputs, model_type=model_type, elements=elements, matrices=matrices,
         continuous=continuous, u_min=u_min, u_max=u_max, du_max=du_max, y_min=y_min, y_max=y_max,
         output_variance=out_var, input_variance=in_var, gain_scale=gain, y0=y0, source=str(file),
+        input_units=input_units, output_units=output_units,
     )
 
 
@@ -169,6 +177,15 @@ def _names(top: Section, key: str) -> tuple[str, ...]:
     value = top.raw(key)
     if not isinstance(value, list) or not value or not all(isinstance(v, str) for v in value):
         raise top.error(key, value, "a non-empty list of signal names")
+    return tuple(value)
+
+
+def _units(units: Section, key: str, n: int) -> tuple[str, ...]:
+    if not units.has(key):
+        return ("",) * n
+    value = units.raw(key)
+    if not isinstance(value, list) or len(value) != n or not all(isinstance(v, str) for v in value):
+        raise units.error(key, value, f"a list of {n} unit strings, one per signal (\"\" for none)")
     return tuple(value)
 
 

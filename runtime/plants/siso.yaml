@@ -6,6 +6,10 @@ description: First-order SISO plant of the DDPG work (AdCONIP 2017, u in [0, 100
 ts: 1.0
 inputs: [u]
 outputs: [y]
+# Labels only: u is an actuator command over 0-100 % of its range; the papers give y no unit.
+units:
+  inputs: ["%"]
+  outputs: [""]
 model:
   type: discrete_tf
   num: [0.05]
