@@ -97,6 +97,7 @@ class LoopInfo:
         if self.limits is None:
             return None
         import numpy as np
+
         from neuroctl.runtime.deploy import SetpointLimits
 
         rate = [math.inf if r is None else r for r in self.limits["setpoint_max_rate"]]

@@ -31,9 +31,8 @@ from neuroctl.monitor.state import MonitorState
 from neuroctl.operator import check_setpoint, parse_values, ramp_time
 
 if TYPE_CHECKING:
-    from neuroctl.runtime.transport.base import Transport
-
     from neuroctl.monitor.loopinfo import LoopInfo
+    from neuroctl.runtime.transport.base import Transport
 
 STATIC_DIR = Path(__file__).parent / "static"
 PUSH_S = 0.1            # push at most 10 updates a second (a fast SIL run publishes far more records)
