@@ -186,7 +186,8 @@ def test_plant_size_mismatch_is_refused(tmp_path: Path):
                           .replace("output_variance: [0.0]", "output_variance: [0.0, 0.0]")
                           .replace("num: [0.05]", "num: [[[0.05]], [[0.05]]]")
                           .replace("den: [1, -0.6]", "den: [[[1, -0.6]], [[1, -0.6]]]")
-                          .replace("y0: [0.0]", "y0: [0.0, 0.0]"))
+                          .replace("y0: [0.0]", "y0: [0.0, 0.0]")
+                          .replace('outputs: [""]', 'outputs: ["", ""]'))   # the units of the two outputs
     with pytest.raises(ConfigError, match=r"plant.n_y.*got 1, expected 2"):
         check_against_plant(load_manifest(rm.proportional()), load_plant_spec(plant_yaml))
 
