@@ -120,16 +120,18 @@ def test_trend_buffer_keeps_the_newest_and_starts_over_when_the_controller_resta
 def test_a_setpoint_is_answered_from_the_controllers_status():
     async def scenario():
         state = MonitorState(LoopInfo.from_plant(None, "test"), 100)
-        base = {"steps": 1, "u": [0.0], "y": [0.0], "setpoint": [2.0], "setpoint_target": [2.0],
+        base = {"steps": 1, "ts": 1.0, "u": [0.0], "y": [0.0], "setpoint": [2.0], "setpoint_target": [2.0],
                 "rejected": {"loop": {"setpoint_range": 1}}}
         state.on_status(base)
         ok, bad = state.expect([6.0]), state.expect([60.0])
         state.on_status({**base, "steps": 2})
         assert not ok.future.done() and not bad.future.done()
         state.on_status({**base, "steps": 3, "setpoint_target": [6.0], "rejected": {"loop": {"setpoint_range": 2}}})
-        return ok.future.result(), bad.future.result()
+        can = state.expect([7.0])
+        state.on_status({"format": "neuroctl.status-can/1", "steps": 4, "mode": "model"})  # no set points in it
+        return ok.future.result(), bad.future.result(), can.future.result(), len(state.trends.points)
 
-    assert asyncio.run(scenario()) == (("accepted", None), ("refused", "setpoint_range"))
+    assert asyncio.run(scenario()) == (("accepted", None), ("refused", "setpoint_range"), ("unconfirmed", None), 3)
 
 
 def test_plant_units_are_optional_and_checked(tmp_path: Path):

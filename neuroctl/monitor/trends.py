@@ -22,7 +22,7 @@ class TrendBuffer:
     def __init__(self, capacity: int) -> None:
         self.points: deque[dict[str, Any]] = deque(maxlen=capacity)
         self.restarts = 0
-        self.total = 0            # points ever added (a client's cursor for "what is new")
+        self.total = 0            # points ever added; each point's "n" is its number, a client's cursor
         self._last_steps: int | None = None
 
     def add(self, record: dict[str, Any], ts: float | None) -> dict[str, Any] | None:
@@ -43,11 +43,12 @@ class TrendBuffer:
             t = steps * ts if ts else record.get("uptime_s")
         if not _finite(t):
             return None
-        point = {"t": float(t), "steps": steps, "mode": record.get("mode"), "stale": bool(record.get("stale"))}
+        self.total += 1
+        point = {"n": self.total, "t": float(t), "steps": steps, "mode": record.get("mode"),
+                 "stale": bool(record.get("stale"))}
         for name in SERIES:
             point[name] = _values(record.get(name))
         self.points.append(point)
-        self.total += 1
         return point
 
     def columns(self) -> dict[str, Any]:

@@ -12,7 +12,7 @@ const MAX_POINTS = 50000;
 
 const S = {
   info: null, status: null, link: null, windowS: 300, zoom: false, hold: false,
-  d: null, charts: [], spRowsFor: null, typed: false, lastEvent: 0, drawQueued: false, ws: null, retry: 500,
+  d: null, total: 0, charts: [], spRowsFor: null, typed: false, lastEvent: 0, drawQueued: false, ws: null, retry: 500,
 };
 
 // --- data ----------------------------------------------------------------------------------------
@@ -314,18 +314,20 @@ function renderStatus() {
   setTile("mode", fb ? "FALLBACK" : "MODEL", fb ? `why: ${s.fallback_reason || "?"}` :
     `fallback entries ${s.fallback_entries ?? "–"}`, fb ? "warn" : "ok");
   setTile("stale", s.stale ? "STALE" : "fresh", `stale periods ${s.stale_periods ?? "–"}`, s.stale ? "bad" : null);
-  const fbSteps = sum(s.fallback_steps);
+  const fbSteps = s.fallback_steps ? sum(s.fallback_steps) : (s.fallback_steps_total ?? 0);   // CAN: a total
   setTile("steps", String(s.steps), `t = ${fmt(s.t ?? null, 6)} s · model ${s.model_steps ?? "–"} · fallback ${fbSteps}`);
   setTile("misses", String(s.deadline_misses ?? "–"), s.timing === "lockstep" ? "lockstep: none" : "periodic ticks skipped",
     s.deadline_misses > 0 ? "warn" : null);
   const j = s.jitter_us;
   setTile("jitter", j ? `${fmt(j.last, 3)} µs` : "–", j ? `mean ${fmt(j.mean, 3)} · max ${fmt(j.max, 3)} µs` : "lockstep: no ticks");
   setTile("steptime", `${fmt(s.last_step_us, 3)} µs`, `max ${fmt(s.max_step_us, 3)} µs`);
-  const rj = s.rejected || {};
-  const rt = sum(rj.transport), rl = sum(rj.loop), rc = sum(rj.core);
+  const rj = s.rejected || {}, totals = s.rejected_total;   // the CAN summary has totals, no reasons
+  const rt = totals ? totals.transport : sum(rj.transport), rl = totals ? totals.loop : sum(rj.loop);
+  const rc = totals ? totals.core : sum(rj.core);
   setTile("rej", String(rt + rl + rc), `transport ${rt} · loop ${rl} · core ${rc}`, rt + rl + rc > 0 ? "warn" : null);
   const lm = s.limited || {};
-  setTile("limited", `rate ${lm.rate ?? "–"}`, `bounds ${lm.bounds ?? "–"} samples`);
+  const lz = s.limited ? 0 : "–";   // a limit never hit has no counter yet
+  setTile("limited", `rate ${lm.rate ?? lz}`, `bounds ${lm.bounds ?? lz} samples`);
   const ln = s.link;
   setTile("link", ln ? `lost ${ln.lost}` : "–", ln ? `restarts ${ln.restarts} · resent ${ln.resent} · recv ${s.received} · sent ${s.sent}` :
     `recv ${s.received ?? "–"} · sent ${s.sent ?? "–"}`, ln && ln.lost > 0 ? "warn" : null);
@@ -434,6 +436,7 @@ function onInit(m) {
   S.info = m.info;
   S.windowS = S.windowS || m.window_s;
   S.d = fromColumns(m.trends, m.info.outputs.length, m.info.inputs.length);
+  S.total = m.total;
   S.status = m.status; S.link = m.link;
   buildCharts(); buildSetpointRows(); renderLimits(); renderStatus(); renderLink(); prefillSetpoint();
   renderEvents(m.events || []);
@@ -441,11 +444,13 @@ function onInit(m) {
 }
 
 function onUpdate(m) {
-  for (const p of m.points) addPoint(S.d, p);
+  const fresh = m.points.filter((p) => p.n > S.total);   // the init may already hold some of them
+  for (const p of fresh) addPoint(S.d, p);
+  if (fresh.length) S.total = fresh[fresh.length - 1].n;
   if (m.status) S.status = m.status;
   S.link = m.link;
   renderStatus(); renderLink(); prefillSetpoint(); renderEvents(m.events || []);
-  if (m.points.length) queueDraw();
+  if (fresh.length) queueDraw();
 }
 
 function connect() {
