@@ -111,6 +111,8 @@ def test_the_page_trends_and_steers_the_loop_in_headless_chromium(sil, tmp_path:
         n0 = until(points, 15, "the page to receive the trend buffers")
         s0 = until(steps, 15, "the page to show the step count")
         until(lambda: points() > n0 + 10 and steps() > s0 + 10, 15, "the trend to grow by push")
+        # each record once on the page (a page that joins late must not get points twice)
+        assert points() <= len(sil.api_status()["trends"]["t"])
         chart = driver.find_element(By.ID, "chart-y-0")
         assert int(chart.get_attribute("data-points")) > 0, "the y trend was not drawn"
         assert driver.find_element(By.ID, "mode").text in ("MODEL", "FALLBACK")
