@@ -9,6 +9,8 @@
 
 model: ../exported_models/siso_ddpg.onnx
 plant: siso
+trust:
+  public_keys: [keys/neuroctl-demo.pub]   # the DEMO key that signs the shipped models (keys/README.md)
 
 transport:
   kind: zenoh
