@@ -114,6 +114,7 @@ class SetpointSender:
     def __init__(self, transport: Transport) -> None:
         self.transport = transport
         self._routed = False
+        self._sent_before = False   # the transport's own stream serves the first set point
 
     def send(self, values: Sequence[float], timeout_s: float) -> None:
         """Wait (up to ``timeout_s``) for a controller on the set-point key, then send ``values``."""
@@ -133,5 +134,3 @@ class SetpointSender:
         for seq in range(ADOPT_AFTER):
             self.transport.send("setpoint", seq, time.time(), list(values))
             time.sleep(self.FRAME_GAP_S)
-
-    _sent_before = False

@@ -1,6 +1,6 @@
 """A SIL loop with a monitor, as separate processes: ``neuroctl run`` (periodic), ``neuroctl sim
 --realtime`` and ``neuroctl monitor --config`` on loopback, all on fast time (``TIME_SCALE`` wall
-seconds per plant second)."""
+seconds per plant second), on a link with a link key."""
 
 from __future__ import annotations
 
@@ -17,6 +17,7 @@ import uuid
 from pathlib import Path
 
 import yaml
+from neuroctl.runtime.trust import write_link_key
 from transport_helpers import free_endpoint, until
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -24,11 +25,12 @@ TIME_SCALE = 0.02           # 20 ms per plant second: 50 samples per wall second
 SETPOINT = {"min": [0.0], "max": [10.0], "max_rate": [2.0], "initial": [2.0]}
 
 
-def write_sil_deploy(folder: Path, endpoint: str, prefix: str) -> Path:
+def write_sil_deploy(folder: Path, endpoint: str, prefix: str, link_key: Path) -> Path:
     data = {
         "model": str(ROOT / "exported_models" / "siso_ddpg.onnx"),
         "plant": "siso",
-        "transport": {"kind": "zenoh", "prefix": prefix, "listen": [endpoint]},
+        # a keyed link: every frame, the monitor's set points included, carries the MAC
+        "transport": {"kind": "zenoh", "prefix": prefix, "listen": [endpoint], "auth": {"key_file": str(link_key)}},
         "bounds": {"u_min": [0.0], "u_max": [90.0], "du_max": [20.0]},
         "setpoint": SETPOINT,
         # generous: a loaded CI machine must not drop the loop into fallback
@@ -46,7 +48,8 @@ class SilWithMonitor:
     def __init__(self, folder: Path) -> None:
         self.endpoint = free_endpoint()
         self.prefix = f"neuroctl-test/mon{uuid.uuid4().hex[:8]}"
-        self.deploy = write_sil_deploy(folder, self.endpoint, self.prefix)
+        self.link_key = write_link_key(folder / "link.key")
+        self.deploy = write_sil_deploy(folder, self.endpoint, self.prefix, self.link_key)
         self.procs: dict[str, subprocess.Popen] = {}
         self.stderr: dict[str, list[str]] = {}
         self.url = ""
@@ -55,7 +58,8 @@ class SilWithMonitor:
         """Start the three processes (returns at once; ``wait_ready`` waits for them)."""
         self._spawn("run", "run", "--config", str(self.deploy))
         self._spawn("sim", "sim", "--plant", "siso", "--transport", "zenoh", "--prefix", self.prefix,
-                    "--connect", self.endpoint, "--realtime", "--time-scale", str(TIME_SCALE))
+                    "--connect", self.endpoint, "--link-key", str(self.link_key), "--realtime",
+                    "--time-scale", str(TIME_SCALE))
         self._spawn("monitor", "monitor", "--config", str(self.deploy), "--listen", "127.0.0.1:0")
 
     def wait_ready(self) -> SilWithMonitor:

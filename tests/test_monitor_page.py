@@ -74,7 +74,9 @@ def test_api_refuses_an_out_of_range_setpoint_and_cross_site_requests(sil):
     code, _ = sil.post("/api/setpoint", b'{"values": [5]}', {"Content-Type": "application/json",
                                                             "Origin": "http://example.com"})
     assert code == 403
-    assert sil.api_status()["status"]["setpoint_target"] == SETPOINT["initial"]  # nothing reached the loop
+    status = sil.api_status()["status"]
+    assert status["setpoint_target"] == SETPOINT["initial"]  # nothing reached the loop
+    assert "bad_mac" not in status["rejected"]["transport"]   # the keyed link: every frame authenticated
 
 
 def _start_browser():
@@ -128,6 +130,7 @@ def test_the_page_trends_and_steers_the_loop_in_headless_chromium(sil, tmp_path:
         assert result.get_attribute("data-state") == "accepted", result.text
         status = until(lambda: (s := sil.api_status()["status"])["y"][0] > 5.0 and s, 30, "y to move towards 6")
         assert status["setpoint_target"] == [6.0]
+        assert "bad_mac" not in status["rejected"]["transport"]   # the page's set point carried the MAC
 
         # an out-of-range one is refused on the page, with the reason, and never reaches the loop
         field.clear()
