@@ -10,7 +10,7 @@ The faults (``--faults SPEC``, a comma list; P a probability per frame, K a coun
 
     drop=P       the frame is lost
     dup=P        the frame arrives twice
-    reorder=P    the frame arrives after the next one
+    reorder=P    the frame arrives right after the next frame sent in that direction
     delay=K      every frame arrives K ticks late (a tick: one frame the plant sends; in lockstep the
                  plant re-publishes y until u comes, so each sample waits for a few re-publications)
     nan=P        a copy of the frame with NaN values (CRC and MAC valid: a faulty sender) arrives too
@@ -109,10 +109,19 @@ def _parse_value(text: str, flag: str, name: str, value: str):
 
 @dataclass
 class _Held:
-    due: int
+    due: int        # the tick from which it may go
+    order: int      # when it was sent: frames go in this order
     kind: str
     frame: bytes
-    last: bool = False  # reordered: behind every frame due at the same tick, even later ones
+    reordered: bool = False  # goes only after a frame sent later than itself
+
+
+@dataclass
+class _Lane:
+    """One direction of the link: frames held back, and reordered ones waiting to be overtaken."""
+
+    held: list[_Held] = field(default_factory=list)
+    swap: list[_Held] = field(default_factory=list)
 
 
 @dataclass
@@ -131,8 +140,8 @@ class FaultInjector:
         # and faults on them would be counted as injected but never seen.
         self.armed = False
         self.tick = 0
-        self._out_held: list[_Held] = []
-        self._in_held: list[_Held] = []
+        self._order = 0
+        self._out, self._in = _Lane(), _Lane()
         self._attempts: dict[tuple[int, int], int] = {}
         self._recent: dict[str, list[bytes]] = {}
         self.codec = None
@@ -158,35 +167,30 @@ class FaultInjector:
         if not self.armed:
             return [frame]
         self.tick += 1
-        now = self._pass(kind, frame, self._out_held)
-        due = sorted((h for h in self._out_held if h.due <= self.tick), key=lambda h: (h.due, h.last))
-        self._out_held = [h for h in self._out_held if h.due > self.tick]
-        return now + [h.frame for h in due]  # what was held arrives after this frame: late
+        return [h.frame for h in self._pass(kind, frame, self._out)]
 
     def incoming(self, kind: str, frame: bytes) -> list[bytes]:
         """What the plant's transport gets now of a frame that arrived from the controller."""
         if not self.armed:
             return [frame]
-        return self._pass(kind, frame, self._in_held)
+        return [h.frame for h in self._pass(kind, frame, self._in)]
 
     def due(self) -> list[tuple[str, bytes]]:
         """Incoming frames held back whose tick has come."""
-        if not self._in_held:
+        if not self._in.held:
             return []
-        ready = sorted((h for h in self._in_held if h.due <= self.tick), key=lambda h: (h.due, h.last))
-        self._in_held = [h for h in self._in_held if h.due > self.tick]
-        return [(h.kind, h.frame) for h in ready]
+        return [(h.kind, h.frame) for h in self._release(self._in)]
 
     # -- one frame -------------------------------------------------------------------------------
-    def _pass(self, kind: str, frame: bytes, held: list[_Held]) -> list[bytes]:
+    def _pass(self, kind: str, frame: bytes, lane: _Lane) -> list[_Held]:
         spec = self.spec
         head = self.codec.peek(frame)
         rng = self._rng(kind, head)
-        extra = self._extras(kind, frame, head, rng)
+        extra = [_Held(0, 0, kind, f) for f in self._extras(kind, frame, head, rng)]
         self._remember(kind, frame)
         if rng.random() < spec.drop:
             self._count("drop")
-            return extra
+            return extra + self._release(lane)
         copies = [frame]
         if rng.random() < spec.dup:
             self._count("dup")
@@ -196,11 +200,23 @@ class FaultInjector:
             self._count("reorder")
         if spec.delay:
             self._count("delay")
-        late = spec.delay + int(reordered)
-        if late:
-            held.extend(_Held(self.tick + late, kind, c, reordered) for c in copies)
-            return extra
-        return extra + copies
+        self._order += 1
+        lane.held.extend(_Held(self.tick + spec.delay, self._order, kind, c, reordered) for c in copies)
+        return extra + self._release(lane)
+
+    def _release(self, lane: _Lane) -> list[_Held]:
+        """The held frames whose tick has come, in send order; a reordered one after a later frame."""
+        ready = sorted((h for h in lane.held if h.due <= self.tick), key=lambda h: h.order)
+        lane.held = [h for h in lane.held if h.due > self.tick]
+        out = []
+        for h in ready:
+            if h.reordered:
+                lane.swap.append(h)
+                continue
+            out.append(h)
+            out.extend(w for w in lane.swap if w.order < h.order)
+            lane.swap = [w for w in lane.swap if w.order >= h.order]
+        return out
 
     def _extras(self, kind: str, frame: bytes, head, rng) -> list[bytes]:
         """Frames that arrive in front of this one: NaN copies, garbage, oversize, forgeries."""
@@ -276,7 +292,7 @@ class FaultInjector:
 SEEN_AS = {
     "drop": ("lost",),
     "dup": ("repeated_frame",),
-    "reorder": ("late",),
+    "reorder": ("late",),  # overtaken by the next frame: seen late
     "nan": ("non_finite",),
     "garbage": ("bad_magic", "bad_length", "bad_crc", "bad_version", "bad_kind"),
     "oversize": ("oversize",),

@@ -45,7 +45,7 @@ def test_can_every_wire_fault_is_counted_and_the_run_is_unchanged(clean):
         assert traj.y.tobytes() == ref.y.tobytes() and traj.u.tobytes() == ref.u.tobytes()
         assert res.report["runs"][0]["bound_violations"] == 0
     f = a.report["faults"]
-    for kind in ("drop", "dup", "nan", "garbage", "oversize"):
+    for kind in ("drop", "dup", "reorder", "nan", "garbage", "oversize"):
         assert f["injected"][kind] > 0
         # What is still held back when the run ends never arrives: allow those few.
         assert f["injected"][kind] - 3 <= f["seen_by_receivers"][kind] <= f["injected"][kind], kind

@@ -343,7 +343,7 @@ class ZenohCodec:
         return wire._HEADER.unpack_from(frame)[6]
 
     def garbage(self, rng) -> bytes:
-        return bytes(rng.integers(0, 256, int(rng.integers(1, 64)), dtype=np.uint8))  # under the size cap
+        return bytes(rng.integers(0, 256, int(rng.integers(1, 60)), dtype=np.uint8))  # under every size cap
 
 
 def status_json(status: dict) -> bytes:
