@@ -34,7 +34,8 @@ lint: $(DEV_VENV)/.installed
 RUNTIME_TESTS := tests/test_rules.py tests/test_features.py tests/test_wire.py tests/test_can_transport.py \
 	tests/test_zenoh_transport.py tests/test_transport_config.py tests/test_manifest.py tests/test_deploy.py \
 	tests/test_controller.py tests/test_loop.py tests/test_loop_can.py tests/test_loop_zenoh.py \
-	tests/test_cmd_run.py tests/test_keygen.py tests/test_plant_spec_errors.py
+	tests/test_cmd_run.py tests/test_keygen.py tests/test_plant_spec_errors.py tests/test_takeover.py \
+	tests/test_router_tls.py
 
 # The edge device's environment: the runtime extra (plus pytest and onnx for its tests).
 # `neuroctl run --help` must work, torch, scipy and python-control must be absent, and the
