@@ -10,30 +10,45 @@ from pathlib import Path
 HELP = "DDPG: learn a policy by interaction with the simulated plant (deep deterministic policy gradient)"
 DESCRIPTION = """\
 Train a DDPG agent on a plant (a gymnasium environment over sim_bridge's Plant: random set point
-and initial output per episode, reward c inside eps else -sum|y - y_sp|, 200-sample episodes
-ending after 5 samples on target), evaluate its greedy target actor every few thousand steps on
-fixed set points from rest (as 'neuroctl eval' does), keep the best, and export it: ONNX + manifest.
+and initial output per episode, reward c inside eps else -sum|y - y_sp|, episodes ending after 5
+samples on target), evaluate its greedy target actor every few thousand steps on fixed set points
+from rest (as 'neuroctl eval' does), keep the best, and export it: ONNX + manifest.
 
-Hyperparameters start from a preset: 'paper' (the papers' values), or the plant's own preset
-('siso', 'distillation') with the deviations docs/ddpg.md measures.  Any one can be overridden
-with --set KEY=VALUE.  Training stops at the first of --episodes, --steps, --minutes.
+Settings: by default ('--preset auto') they are derived from the plant description and a bump
+test on the simulator (gain, dead time, settling time): increment actions with integral action,
+a history window covering the dead time, episode length from the settling time, evaluation set
+points from the reachable part of the output range (trainer/ddpg_settings.py, docs/own-plant.md).
+The recorded configurations 'paper' (the papers' values), 'siso' and 'distillation' (docs/ddpg.md)
+can be chosen with --preset.  Training stops at the first of --episodes, --steps, --minutes.
+
+--set KEY=VALUE overrides one field of the configuration (repeatable; the field names are those of
+trainer.ddpg.DDPGConfig, listed by an unknown key's error).  VALUE is read by the field's type:
+  numbers          --set gamma=0.99   --set actor_lr=3e-4   --set du_limit=5
+  true/false/none  --set batch_norm=false   --set minutes=none
+  words            --set invert=full   --set action_kind=absolute
+  lists (JSON)     --set hidden=[256,256]   --set signals='["y","e"]'
+  set points       SISO: --set eval_setpoints=[0.5,5,9.5]   (or [[0.5],[5],[9.5]])
+                   n outputs: n values each, --set eval_setpoints='[[1,1],[2.5,2]]'
+A value of the wrong shape for the plant is refused in one line, before training starts.
 
 Beside the model: NAME.train.jsonl (one line per episode and per evaluation) and
 NAME.learning_curve.png (total reward per episode, worst OE of the evaluations).
 
 examples:
-  neuroctl train ddpg --plant siso --seed 0 --out exported_models/siso_ddpg.onnx
-  neuroctl train ddpg --plant distillation --seed 0 --out exported_models/distillation_ddpg.onnx
-  neuroctl train ddpg --plant siso --preset paper --minutes 5 --out out/siso_paper.onnx
+  neuroctl train ddpg --plant my_plant.yaml --out out/my_plant_ddpg.onnx
+  neuroctl train ddpg --plant siso --seed 0 --out out/siso_ddpg.onnx
+  neuroctl train ddpg --plant siso --preset siso --seed 0 --out exported_models/siso_ddpg.onnx
+  neuroctl train ddpg --plant distillation --preset distillation --out exported_models/distillation_ddpg.onnx
   neuroctl train ddpg --plant siso --steps 2000 --set ou_sigma_final=0.1 --set invert=full --out out/x.onnx
-  neuroctl eval --plant siso --model exported_models/siso_ddpg.onnx --setpoint 0.5 5 9.5 --json
+  neuroctl eval --plant siso --model out/siso_ddpg.onnx --setpoint 0.5 5 9.5 --json
 """
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--plant", required=True, help="plant name (neuroctl plants) or YAML path")
-    p.add_argument("--preset", default=None,
-                   help="hyperparameter preset: paper, siso, distillation (default: the plant's own, else paper)")
+    p.add_argument("--preset", default="auto",
+                   help="auto (default: derived from the plant and a bump test), or a recorded "
+                        "configuration: paper, siso, distillation")
     p.add_argument("--episodes", type=int, default=None, help="stop after this many episodes (default: preset's)")
     p.add_argument("--steps", type=int, default=None, help="stop after this many environment steps")
     p.add_argument("--minutes", type=float, default=None, help="stop after this much wall-clock time")
@@ -66,7 +81,7 @@ def main(args: argparse.Namespace) -> int:
     from neuroctl.trainer.ddpg import export, train
 
     spec = load_plant_spec(args.plant)
-    preset, cfg = config_from_args(args, spec.name)
+    preset, cfg, derivation = config_from_args(args, spec)
     device = args.device
     if device == "auto":
         device = "cuda" if torch.cuda.is_available() else "cpu"
@@ -75,7 +90,8 @@ def main(args: argparse.Namespace) -> int:
     log_path = out.with_name(out.stem + ".train.jsonl")
     plot_path = out.with_name(out.stem + ".learning_curve.png")
     result = train(cfg, spec, device=device, log_path=log_path, progress=not args.no_progress, plot_path=plot_path)
-    mpath = export(result, spec, out, command=command_line(args, preset), preset=preset)
+    mpath = export(result, spec, out, command=command_line(args, preset), preset=preset,
+                   extra_hyperparameters={"derived_from": derivation} if derivation else None)
 
     b = result.best
     print(f"ddpg {spec.name}: {result.episodes} episodes, {result.steps} steps in {result.duration_s:.0f} s; "
@@ -86,16 +102,25 @@ def main(args: argparse.Namespace) -> int:
     return 0
 
 
-def config_from_args(args: argparse.Namespace, plant_name: str):
-    """The preset (named, or the plant's own, else paper) with --set and the budget flags applied."""
+def config_from_args(args: argparse.Namespace, spec):
+    """The configuration (derived for ``auto``, else a recorded preset) with --set and the budget flags
+    applied and checked against the plant; returns (preset, config, what it was derived from)."""
     from dataclasses import replace
 
     from neuroctl.runtime.yamlconf import UserError
     from neuroctl.trainer.ddpg import PRESETS
+    from neuroctl.trainer.ddpg_settings import check_config, derive_config
 
-    preset = args.preset or (plant_name if plant_name in PRESETS else "paper")
-    if preset not in PRESETS:
-        raise UserError(f"unknown preset {preset!r}; known: {', '.join(PRESETS)}")
+    preset, derivation = args.preset, None
+    if preset == "auto":
+        try:
+            cfg, derivation = derive_config(spec, seed=args.seed)
+        except ValueError as exc:
+            raise UserError(str(exc)) from None
+    elif preset in PRESETS:
+        cfg = PRESETS[preset]
+    else:
+        raise UserError(f"unknown preset {preset!r}; known: auto, {', '.join(PRESETS)}")
     items = {}
     for o in args.overrides:
         if "=" not in o:
@@ -103,16 +128,18 @@ def config_from_args(args: argparse.Namespace, plant_name: str):
         k, v = o.split("=", 1)
         items[k.strip()] = v.strip()
     try:
-        cfg = PRESETS[preset].override(items)
-    except (KeyError, ValueError) as exc:
-        raise UserError(str(exc)) from None
+        cfg = cfg.override(items)
+    except KeyError as exc:
+        raise UserError(f"--set: {exc.args[0]}") from None
+    except ValueError as exc:
+        raise UserError(f"--set: {exc}") from None
     changes = {"seed": args.seed}
     for flag, key in (("episodes", "episodes"), ("steps", "max_steps"), ("minutes", "minutes")):
         if getattr(args, flag) is not None:
             changes[key] = getattr(args, flag)
     cfg = replace(cfg, **changes)
     try:
-        cfg.check()
+        cfg = check_config(cfg, spec)
     except ValueError as exc:
-        raise UserError(str(exc)) from None
-    return preset, cfg
+        raise UserError(f"--preset {preset}: {exc}") from None
+    return preset, cfg, derivation

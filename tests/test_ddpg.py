@@ -125,8 +125,11 @@ def test_tiny_training_via_cli_gives_an_actor_the_runtime_runs(tmp_path):
     manifest = json.loads(out.with_name("siso_tiny.manifest.json").read_text())
     tr = manifest["training"]
     assert tr["algorithm"] == "ddpg" and tr["seed"] == 1
-    assert tr["command"].startswith("neuroctl train ddpg --plant siso --preset siso --seed 1 --steps 200")
-    assert tr["hyperparameters"]["preset"] == "siso" and tr["metrics"]["env_steps"] >= 200
+    # No --preset: the settings are derived from the plant and a bump test (trainer/ddpg_settings.py).
+    assert tr["command"].startswith("neuroctl train ddpg --plant siso --preset auto --seed 1 --steps 200")
+    assert tr["hyperparameters"]["preset"] == "auto" and tr["metrics"]["env_steps"] >= 200
+    assert tr["hyperparameters"]["derived_from"]["bump_test"]["dead_time"] == [[0]]
+    assert tr["hyperparameters"]["action_kind"] == "increment" and tr["hyperparameters"]["window"] == 2
     assert tr["metrics"]["episodes"] >= 1 and "worst_oe" in tr["metrics"]["best"]
     lines = [json.loads(x) for x in out.with_name("siso_tiny.train.jsonl").read_text().splitlines()]
     assert any(x["type"] == "episode" for x in lines) and sum(x["type"] == "eval" for x in lines) == 2
@@ -167,3 +170,29 @@ def test_export_parity_of_the_distillation_actor(tmp_path):
     core.reset(np.array([10.0, 10.0]))
     u = core.update(np.array([1.0, 1.0]), np.array([1.0, 1.0]), 0.0)   # no error: no move
     np.testing.assert_allclose(u, [10.0, 10.0])
+
+
+@pytest.mark.parametrize("value,expect", [
+    ("[1,2]", "expected a list of set points with 2 values each"),
+    ("[[1,1,1]]", "expected a list of set points with 2 values each"),
+    ("[[1,9]]", "inside the output range"),
+])
+def test_set_of_the_wrong_shape_is_refused_in_one_line(tmp_path, value, expect):
+    cmd = [sys.executable, "-m", "neuroctl", "train", "ddpg", "--plant", "distillation", "--steps", "10",
+           "--set", f"eval_setpoints={value}", "--out", str(tmp_path / "x.onnx")]
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+    assert res.returncode == 2 and "Traceback" not in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1 and expect in res.stderr, res.stderr
+
+
+def test_derived_settings_follow_the_plant():
+    from neuroctl.runtime.plant_spec import load_plant_spec
+    from neuroctl.trainer.ddpg_settings import check_config, derive_config
+
+    pm, _ = derive_config(load_plant_spec("paper_machine"))
+    assert pm.window == 3 + 2 and pm.action_kind == "increment" and not pm.actor_bias  # 3 samples of dead time
+    col, why = derive_config(load_plant_spec("distillation"))
+    assert col.episode_steps == 400 and col.du_limit == 10.0 and len(col.eval_setpoints) == 4
+    assert why["bump_test"]["time_constant"][0][0] == pytest.approx(75, abs=1)
+    siso = check_config(replace(pm, eval_setpoints=(0.5, 5.0)), load_plant_spec("siso"))
+    assert siso.eval_setpoints == ((0.5,), (5.0,))

@@ -85,6 +85,7 @@ class DDPGConfig:
     max_sp_diff: float | None = None
     y0_mode: str = "uniform"
     output_variance_max: float = 0.0   # training measurement noise: variance ~ U[0, this] per episode
+    y_scale: tuple[float, ...] | None = None  # reward/eps error scale per output (None: engineering units)
     # --- observation (the manifest's features) and the actor's view of it ---
     signals: tuple[str, ...] = ("y", "e")   # the journal's state <y, y - y_sp> (here e = y_sp - y)
     window: int = 1
@@ -120,7 +121,7 @@ class DDPGConfig:
         return TaskConfig(action_kind=self.action_kind, episode_steps=self.episode_steps, eps=self.eps,
                           bonus=self.bonus, hold_steps=self.hold_steps, du_limit=self.du_limit,
                           sp_spacing=self.sp_spacing, max_sp_diff=self.max_sp_diff, y0_mode=self.y0_mode,
-                          output_variance_max=self.output_variance_max)
+                          output_variance_max=self.output_variance_max, y_scale=self.y_scale)
 
     def features(self, spec: PlantSpec) -> FeatureSpec:
         return FeatureSpec(tuple(self.signals), self.window, spec.n_u, spec.n_y, spec.ts, self.e_int_limit)
@@ -781,8 +782,12 @@ def parity_windows(actor: Actor, cfg: DDPGConfig, spec: PlantSpec, features: Fea
 # ----------------------------------------------------------------------------------------------
 
 
-def export(result: TrainResult, spec: PlantSpec, out: str | Path, *, command: str, preset: str) -> Path:
-    """Write the best actor as ``out`` (.onnx) and its manifest; return the manifest path."""
+def export(result: TrainResult, spec: PlantSpec, out: str | Path, *, command: str, preset: str,
+           extra_hyperparameters: dict[str, Any] | None = None) -> Path:
+    """Write the best actor as ``out`` (.onnx) and its manifest; return the manifest path.
+
+    ``extra_hyperparameters`` (e.g. what derived settings were derived from) join the manifest's record.
+    """
     cfg, b = result.config, result.best
     metrics = {
         "selection": "best greedy evaluation of the target actor (worst OE over the set points, then mean MSE)",
@@ -798,7 +803,7 @@ def export(result: TrainResult, spec: PlantSpec, out: str | Path, *, command: st
         algorithm="ddpg", command=command, seed=cfg.seed, duration_s=round(result.wall_s, 1),
         device=result.device, arch=f"actor MLP {cfg.hidden[0]}-{cfg.hidden[1]} ReLU, linear output"
         + (", batch norm" if cfg.batch_norm else "") + ("" if cfg.actor_bias else ", no biases (pi(0) = 0)"),
-        hyperparameters={"preset": preset, **cfg.to_dict()}, metrics=metrics,
+        hyperparameters={"preset": preset, **cfg.to_dict(), **(extra_hyperparameters or {})}, metrics=metrics,
     )
     u_min, u_max, du_max = result.limits
     return export_policy(result.actor, out, plant=spec, features=result.features, action_kind=cfg.action_kind,

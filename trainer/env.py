@@ -60,6 +60,10 @@ class TaskConfig:
     # added to the observed outputs only.  Reward and termination use the noise-free output (the
     # simulator knows it), so the agent is paid for tracking, not for what the noise did.
     output_variance_max: float = 0.0
+    # Per-output error scale of the reward and of eps (None: engineering units, the papers' form).
+    # A plant whose outputs span 100 units would otherwise be paid 10x what one spanning 10 is,
+    # and eps would mean something else on each; the derived settings use a tenth of the span.
+    y_scale: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
         check_action_kind(self.action_kind)
@@ -245,6 +249,8 @@ class TrackingVecEnv:
         u = apply_action(a, self.u_prev, self.task.action_kind, self.u_min, self.u_max, self.du_max)
         y = self._measure(self.plant.step(u))
         err = np.abs(self.plant.x @ self.plant.C.T - self.y_sp)  # the true output, without noise
+        if self.task.y_scale is not None:
+            err = err / np.asarray(self.task.y_scale, float)
         inside = np.all(err <= self.task.eps, axis=1)
         reward = np.where(inside, self.task.bonus, -err.sum(axis=1))
         self.hold = np.where(inside, self.hold + 1, 0)
