@@ -27,6 +27,7 @@ COMMANDS = [
     ("sign", "neuroctl.cmd_sign"),
     ("router", "neuroctl.cmd_router"),
     ("monitor", "neuroctl.cmd_monitor"),
+    ("suite", "neuroctl.cmd_suite"),
 ]
 
 EPILOG = """\

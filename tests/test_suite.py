@@ -1,0 +1,55 @@
+"""The suite runner: suite-file checks, resuming, and the same table from a process pool and local Ray."""
+
+import json
+
+import pytest
+import yaml
+from neuroctl.runtime.yamlconf import UserError
+from neuroctl.sim_bridge.families import generate, write_plants
+from neuroctl.trainer.suite import Budget, load_suite, markdown, plan, run_suite
+
+TINY = Budget(samples=1500, epochs=1, eval_steps=200)
+
+
+def tiny_suite(tmp_path):
+    plants = generate("fopdt", 2, 4)
+    for p in plants:
+        p.setpoints = p.setpoints[-1:]          # the top set point: the input bound is active there
+    return write_plants(plants, tmp_path / "suite", "tiny", "test")
+
+
+def metrics_table(results):
+    return markdown(results, "t").split("## Cost")[0]
+
+
+def test_suite_file_errors_are_one_line(tmp_path):
+    path = tiny_suite(tmp_path)
+    data = yaml.safe_load(path.read_text())
+    data["plants"][0]["setpoints"] = [[1.0, 2.0]]
+    bad = tmp_path / "suite" / "bad.yaml"
+    bad.write_text(yaml.safe_dump(data))
+    with pytest.raises(UserError, match=r"plants\[0\]\.setpoints.*1 numbers each"):
+        load_suite(bad)
+    data["plants"][0] = {"plant": "missing.yaml", "setpoints": [[1.0]]}
+    bad.write_text(yaml.safe_dump(data))
+    with pytest.raises(UserError, match="does not exist"):
+        load_suite(bad)
+    with pytest.raises(UserError, match="not in suite"):
+        plan(load_suite(path), "lstmsnn", tmp_path, 0, TINY, ["nope"])
+
+
+def test_local_ray_gives_the_same_table_as_two_workers_and_runs_resume(tmp_path):
+    pytest.importorskip("ray")
+    suite = load_suite(tiny_suite(tmp_path))
+    pool_jobs = plan(suite, "lstmsnn", tmp_path / "pool", 3, TINY)
+    pool = run_suite(pool_jobs, workers=2)
+    ray_res = run_suite(plan(suite, "lstmsnn", tmp_path / "ray", 3, TINY), workers=2, ray_address="local")
+    assert [r["plant"] for r in pool] == [p.name for p in suite.plants] == [r["plant"] for r in ray_res]
+    assert metrics_table(pool) == metrics_table(ray_res)
+    assert [r["runs"] for r in pool] == [r["runs"] for r in ray_res]   # every sample of every trajectory
+    assert all(r["summary"]["mpc_bound_active"] for r in pool)
+    # Resume: the finished results are reused, not recomputed.
+    stamps = [j.result_path.stat().st_mtime_ns for j in pool_jobs]
+    again = run_suite(pool_jobs, workers=1)
+    assert [j.result_path.stat().st_mtime_ns for j in pool_jobs] == stamps
+    assert json.dumps(again[0]["summary"]) == json.dumps(pool[0]["summary"])
