@@ -86,7 +86,7 @@ def train_variant(name: str, data: list[str], out_dir: Path) -> tuple[Path, floa
     torch.set_num_threads(1)
     torch.manual_seed(0)
     spec = load_plant_spec("paper_machine")
-    hp = Hyperparameters.for_arch("lstmsnn")
+    hp = Hyperparameters.for_arch("lstmsnn", window=5)
     if name == "paper":
         policy, kind, hp = PaperLSTMSNN(), "absolute", replace(hp, sample_weighting="none")
     else:

@@ -38,7 +38,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--epochs", type=int, default=None, help="most epochs (default from the hyperparameters)")
     p.add_argument("--window", type=int, default=None,
-                   help="samples per input window (default: 5 for lstmsnn and lstm, 1 for nn)")
+                   help="samples per input window (default: lstm 5, nn 1, lstmsnn 5 or, for a plant with more "
+                        "states, states / outputs + 1, so that the window spans the dead time)")
     p.add_argument("--batch-size", type=int, default=None, help="minibatch size (default 512)")
     p.add_argument("--lr", type=float, default=None, help="learning rate (default from the hyperparameters)")
     p.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"),

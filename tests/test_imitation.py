@@ -167,3 +167,33 @@ def test_not_an_mpc_data_file_is_a_clear_error(tmp_path, capsys):
     assert _train("nn", [str(missing)], tmp_path / "m.onnx") == 2
     assert "nope.npz" in capsys.readouterr().err
     shutil.rmtree(tmp_path, ignore_errors=True)
+
+
+def test_moves_censored_by_a_limit_cost_only_when_the_model_falls_short():
+    import torch
+    from neuroctl.trainer.imitation.train import Run, censored_error, limit_signs
+
+    u = np.array([[5.0], [10.0], [10.0], [7.0], [0.0], [2.0]])
+    run = Run("x", "", u, np.zeros((6, 1)), np.zeros((6, 1)), np.array([0.0]))
+    # bounds [0, 10], rate 5: at u_max twice, rate-limited up at k = 0, down to u_min at k = 4
+    # (by the bound; the move of 7 is also more than the rate allows, so that is the rate limit too).
+    signs = limit_signs(run, np.array([0.0]), np.array([10.0]), np.array([5.0]))
+    assert signs[:, 0].tolist() == [1.0, 1.0, 1.0, 0.0, -1.0, 0.0]
+    pred, target = torch.tensor([[9.0], [4.0], [-1.0]]), torch.tensor([[5.0], [5.0], [0.0]])
+    err = censored_error(pred, target, torch.tensor([[1.0], [1.0], [-1.0]]))
+    assert err[:, 0].tolist() == [0.0, -1.0, 0.0]       # beyond the limit: free; short of it: counted
+    assert censored_error(pred, target, None)[:, 0].tolist() == [4.0, -1.0, -1.0]
+
+
+def test_lstmsnn_window_spans_the_dead_time_and_early_stopping_waits():
+    from neuroctl.runtime.plant_spec import load_plant_spec, parse_plant_spec
+    from neuroctl.trainer.imitation.train import Hyperparameters, default_window
+
+    assert default_window("lstmsnn", load_plant_spec("paper_machine")) == 5     # the shipped model's
+    data = {"name": "d8", "ts": 1.0, "inputs": ["u"], "outputs": ["y"],
+            "model": {"type": "discrete_tf", "num": [0.1], "den": [1, -0.9], "delay": 8},
+            "input_bounds": {"min": [-10], "max": [10]}, "output_range": {"min": [-1], "max": [1]}}
+    assert default_window("lstmsnn", parse_plant_spec(data, "d8.yaml")) == 10  # 9 states (8 of dead time) + 1
+    assert default_window("nn", parse_plant_spec(data, "d8.yaml")) == 1
+    hp = Hyperparameters.for_arch("lstmsnn", epochs=20)
+    assert hp.patience >= 4 and hp.min_epoch_fraction * hp.epochs >= 10 and hp.censor_at_limits

@@ -122,11 +122,15 @@ class LSTMSNNPolicy(nn.Module):
         self.a_std.copy_(torch.as_tensor(np.sqrt(np.mean(actions**2, axis=0)) + 1e-6))
 
     @torch.no_grad()
-    def init_linear_path(self, windows: np.ndarray, actions: np.ndarray, weights: np.ndarray | None = None) -> float:
+    def init_linear_path(self, windows: np.ndarray, actions: np.ndarray, weights: np.ndarray | None = None,
+                         limit_signs: np.ndarray | None = None) -> float:
         """Weighted ridge regression of du on the normalised feature window; returns its weighted R^2.
 
         Gradient descent would find this too, but slowly (the features are strongly correlated);
-        a closed-form start makes training converge in a few epochs.
+        a closed-form start makes training converge in a few epochs.  Where the teacher's move was
+        censored by a limit (``limit_signs`` +1/-1, see the trainer's loss), the fit is repeated a few
+        times with those targets moved to the fit's own prediction whenever it lies beyond them
+        (a censored least-squares fit: beyond the limit the runtime clips, so any such value is right).
         """
         x = torch.as_tensor(windows, dtype=torch.float32)
         seq, _ = self.features(x)
@@ -135,9 +139,15 @@ class LSTMSNNPolicy(nn.Module):
         wt = torch.ones(len(z), 1, dtype=torch.float64) if weights is None else \
             torch.as_tensor(weights, dtype=torch.float64).reshape(-1, 1) / float(np.mean(weights))
         gram = (z * wt).T @ z / len(z) + RIDGE * torch.eye(z.shape[1], dtype=torch.float64)
-        w = torch.linalg.solve(gram, (z * wt).T @ t / len(z))          # (n_lin, n_u)
+        t_fit = t
+        sign = None if limit_signs is None or not np.any(limit_signs) else torch.as_tensor(limit_signs).double()
+        for _ in range(1 if sign is None else 8):
+            w = torch.linalg.solve(gram, (z * wt).T @ t_fit / len(z))      # (n_lin, n_u)
+            if sign is not None:
+                pred = z @ w
+                t_fit = torch.where(sign > 0, torch.maximum(t, pred), torch.where(sign < 0, torch.minimum(t, pred), t))
         self.linear_path.weight.copy_(w.T.float())
-        resid = t - z @ w
+        resid = t_fit - z @ w
         return float(1 - (wt * resid.pow(2)).mean() / (wt * t.pow(2)).mean())
 
     def describe_normalisation(self) -> str:

@@ -10,6 +10,7 @@ split and early stopping, the loss-curve plot, and the export through
 from __future__ import annotations
 
 import copy
+import dataclasses
 import json
 import time
 from dataclasses import asdict, dataclass, field
@@ -44,8 +45,17 @@ class Hyperparameters:
                                    # neighbouring, nearly identical windows into validation)
     patience: int = 2              # epochs without a validation improvement before stopping
     min_rel_improvement: float = 1e-3
+    # Never stop before this fraction of the epoch budget: with the cosine schedule the early
+    # epochs run at a high learning rate and their validation loss bounces, which a short
+    # patience reads as a plateau (a plant with active bounds stopped at epoch 5 of 20 that way).
+    min_epoch_fraction: float = 0.0
+    # Where the teacher's input sat at a bound or its rate limit, its move is censored: any
+    # prediction further in that direction gives the same applied input once the runtime limits
+    # it, so the loss there is one-sided (only falling short counts).  Without it the model
+    # learns the clipped moves as if they were wanted, and is timid where the bound is not active.
+    censor_at_limits: bool = True
     seed: int = 0
-    window: int = 5
+    window: int | None = 5         # None: derived from the plant (default_window)
     # "none": plain MSE (the paper's).  "action2": sample k weighs 1 + (a[k] / rms(a))^2, which
     # puts the loss where the teacher acts (set-point changes) rather than on its reaction to
     # measurement noise at rest; docs/imitation.md ("Why the loss weighting") gives why and its effect.
@@ -57,7 +67,8 @@ class Hyperparameters:
         """The defaults of one architecture: the baselines train as the paper's, plain MSE."""
         # Epoch budgets keep the three trainings of exported_models/reproduce_imitation.sh within
         # about 3 minutes on 2 CPU cores; the loss curves (PNG beside each model) show the plateau.
-        base = {"lstmsnn": {"window": 5, "sample_weighting": "action2", "epochs": 6},
+        base = {"lstmsnn": {"window": None, "sample_weighting": "action2", "epochs": 6, "patience": 4,
+                            "min_epoch_fraction": 0.5},
                 "nn": {"window": 1, "epochs": 20}, "lstm": {"window": 5, "epochs": 8}}[arch]
         return cls(**{**base, **{k: v for k, v in overrides.items() if v is not None}})
 
@@ -111,6 +122,25 @@ def windows_and_actions(spec: FeatureSpec, run: Run, action_kind: str) -> tuple[
     return x, run.u - u_prev
 
 
+def limit_signs(run: Run, u_min: np.ndarray, u_max: np.ndarray, du_max: np.ndarray) -> np.ndarray:
+    """(T, n_u): +1 where the teacher's input sat at its upper limit (bound or u[k-1] + rate),
+    -1 at its lower limit, 0 elsewhere.  There the teacher's move is censored by the limit."""
+    u_prev = np.vstack([run.u_init[None, :], run.u[:-1]])
+    tol = 1e-6 * (u_max - u_min)
+    hi = np.minimum(u_max, u_prev + du_max)
+    lo = np.maximum(u_min, u_prev - du_max)
+    return np.where(run.u >= hi - tol, 1.0, 0.0) - np.where(run.u <= lo + tol, 1.0, 0.0)
+
+
+def censored_error(pred: torch.Tensor, target: torch.Tensor, sign: torch.Tensor | None) -> torch.Tensor:
+    """pred - target, except that overshooting a censored target (sign +1: above, -1: below) costs nothing."""
+    err = pred - target
+    if sign is None:
+        return err
+    err = torch.where(sign > 0, torch.clamp(err, max=0.0), err)
+    return torch.where(sign < 0, torch.clamp(err, min=0.0), err)
+
+
 def sample_weights(actions: np.ndarray, scheme: str, rms: np.ndarray | None = None) -> np.ndarray:
     """Per-sample loss weights (``rms`` from the training set; ``fit`` rescales them to mean 1)."""
     if scheme == "none":
@@ -121,8 +151,9 @@ def sample_weights(actions: np.ndarray, scheme: str, rms: np.ndarray | None = No
     raise ValueError(f"unknown sample_weighting {scheme!r}")
 
 
-def split(runs: list[Run], spec: FeatureSpec, action_kind: str, val_fraction: float):
-    xs_t, ys_t, xs_v, ys_v = [], [], [], []
+def split(runs: list[Run], spec: FeatureSpec, action_kind: str, val_fraction: float, plant: PlantSpec | None = None):
+    """Training and validation windows and targets; with ``plant``, also the limit signs of each."""
+    xs_t, ys_t, xs_v, ys_v, cs_t, cs_v = [], [], [], [], [], []
     for r in runs:
         x, a = windows_and_actions(spec, r, action_kind)
         cut = r.samples - int(round(r.samples * val_fraction))
@@ -130,7 +161,29 @@ def split(runs: list[Run], spec: FeatureSpec, action_kind: str, val_fraction: fl
         ys_t.append(a[:cut])
         xs_v.append(x[cut:])
         ys_v.append(a[cut:])
-    return (np.concatenate(xs_t), np.concatenate(ys_t), np.concatenate(xs_v), np.concatenate(ys_v))
+        if plant is not None:
+            mpc = r.meta.get("mpc", {})
+            bounds = [np.asarray(mpc.get(k, getattr(plant, k)), float) for k in ("u_min", "u_max", "du_max")]
+            c = limit_signs(r, *bounds)
+            cs_t.append(c[:cut])
+            cs_v.append(c[cut:])
+    out = (np.concatenate(xs_t), np.concatenate(ys_t), np.concatenate(xs_v), np.concatenate(ys_v))
+    return out if plant is None else (*out, np.concatenate(cs_t), np.concatenate(cs_v))
+
+
+def default_window(arch: str, plant: PlantSpec) -> int:
+    """The architecture's window, lengthened for the LSTMSNN until it spans the plant's state.
+
+    The teacher acts on its model state (dead-time shift register included); a law on the past
+    window can reproduce it once the window holds about n_x / n_y past samples plus the present,
+    so a plant with 8 samples of dead time needs at least 10 rows, not the paper's 5.
+    """
+    if arch != "lstmsnn":
+        return int(Hyperparameters.for_arch(arch).window)
+    from neuroctl.sim_bridge.plant import discrete_model
+
+    n_x = discrete_model(plant)[0].shape[0]
+    return max(lstmsnn_arch.WINDOW, int(np.ceil(n_x / plant.n_y)) + 1)
 
 
 # -- training -----------------------------------------------------------------------------------
@@ -143,18 +196,22 @@ def pick_device(name: str) -> torch.device:
 
 
 @torch.no_grad()
-def _eval_loss(policy, x: torch.Tensor, t: torch.Tensor, w: torch.Tensor, batch: int = 8192) -> float:
+def _eval_loss(policy, x: torch.Tensor, t: torch.Tensor, w: torch.Tensor, c: torch.Tensor | None = None,
+               batch: int = 8192) -> float:
     policy.eval()
     total = 0.0
     for i in range(0, len(x), batch):
-        err = (policy.forward_normalised(x[i:i + batch]) - t[i:i + batch]) ** 2
+        sign = None if c is None else c[i:i + batch]
+        err = censored_error(policy.forward_normalised(x[i:i + batch]), t[i:i + batch], sign) ** 2
         total += float(torch.sum(w[i:i + batch, None] * err))
     return total / float(torch.sum(w)) / t.shape[1]
 
 
 def fit(policy: torch.nn.Module, x_t: np.ndarray, a_t: np.ndarray, x_v: np.ndarray, a_v: np.ndarray,
-        hp: Hyperparameters, device: torch.device, w_t: np.ndarray, w_v: np.ndarray, desc: str = "train") -> dict:
-    """Adam on (weighted) MSE in normalised action units, early-stopped on the validation loss; keeps the best."""
+        hp: Hyperparameters, device: torch.device, w_t: np.ndarray, w_v: np.ndarray, desc: str = "train",
+        c_t: np.ndarray | None = None, c_v: np.ndarray | None = None) -> dict:
+    """Adam on (weighted, censored at the limits) MSE in normalised action units, early-stopped on the
+    validation loss; keeps the best."""
     policy.to(device)
     xt = torch.as_tensor(x_t, dtype=torch.float32, device=device)
     xv = torch.as_tensor(x_v, dtype=torch.float32, device=device)
@@ -162,6 +219,8 @@ def fit(policy: torch.nn.Module, x_t: np.ndarray, a_t: np.ndarray, x_v: np.ndarr
     tv = policy.normalised_action(torch.as_tensor(a_v, dtype=torch.float32, device=device))
     wt = torch.as_tensor(w_t / np.mean(w_t), dtype=torch.float32, device=device)
     wv = torch.as_tensor(w_v, dtype=torch.float32, device=device)
+    ct = None if c_t is None or not np.any(c_t) else torch.as_tensor(c_t, dtype=torch.float32, device=device)
+    cv = None if ct is None else torch.as_tensor(c_v, dtype=torch.float32, device=device)
     lin = getattr(policy, "linear_path", None)
     if lin is not None:
         lin_ids = {id(p) for p in lin.parameters()}
@@ -174,7 +233,7 @@ def fit(policy: torch.nn.Module, x_t: np.ndarray, a_t: np.ndarray, x_v: np.ndarr
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(1, hp.epochs * n_batches),
                                                        eta_min=hp.lr * hp.lr_final_factor)
     gen = torch.Generator(device="cpu").manual_seed(hp.seed)
-    history = {"epoch": [0], "train": [_eval_loss(policy, xt, tt, wt)], "val": [_eval_loss(policy, xv, tv, wv)]}
+    history = {"epoch": [0], "train": [_eval_loss(policy, xt, tt, wt, ct)], "val": [_eval_loss(policy, xv, tv, wv, cv)]}
     best_val, best_state, best_epoch, stale = history["val"][0], copy.deepcopy(policy.state_dict()), 0, 0
     bar = tqdm(range(1, hp.epochs + 1), desc=desc, unit="epoch", dynamic_ncols=True)
     for epoch in bar:
@@ -183,14 +242,15 @@ def fit(policy: torch.nn.Module, x_t: np.ndarray, a_t: np.ndarray, x_v: np.ndarr
         run_loss = 0.0
         for b in range(n_batches):
             idx = perm[b * hp.batch_size:(b + 1) * hp.batch_size]
-            loss = torch.mean(wt[idx, None] * (policy.forward_normalised(xt[idx]) - tt[idx]) ** 2)
+            err = censored_error(policy.forward_normalised(xt[idx]), tt[idx], None if ct is None else ct[idx])
+            loss = torch.mean(wt[idx, None] * err ** 2)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             torch.nn.utils.clip_grad_norm_(policy.parameters(), hp.grad_clip)
             opt.step()
             sched.step()
             run_loss += loss.item()
-        val = _eval_loss(policy, xv, tv, wv)
+        val = _eval_loss(policy, xv, tv, wv, cv)
         history["epoch"].append(epoch)
         history["train"].append(run_loss / n_batches)
         history["val"].append(val)
@@ -199,7 +259,7 @@ def fit(policy: torch.nn.Module, x_t: np.ndarray, a_t: np.ndarray, x_v: np.ndarr
             best_val, best_state, best_epoch, stale = val, copy.deepcopy(policy.state_dict()), epoch, 0
         else:
             stale += 1
-            if stale >= hp.patience:
+            if stale >= hp.patience and epoch >= hp.min_epoch_fraction * hp.epochs:
                 break
     bar.close()
     policy.load_state_dict(best_state)
@@ -246,13 +306,18 @@ def train_imitation(arch: str, plant_name: str, data: list[str], out: str, hp: H
     mod = ARCHS[arch]
     plant = load_plant_spec(plant_name)
     window = hp.window
+    if window is None:
+        window = default_window(arch, plant)
+        hp = dataclasses.replace(hp, window=window)
     if window < 1:
         raise UserError(f"--window must be >= 1, got {window}")
     if arch == "lstmsnn" and window < 2:
         raise UserError("--window must be >= 2 for lstmsnn (its features are differences along the window)")
     spec = FeatureSpec(signals=mod.SIGNALS, window=window, n_u=plant.n_u, n_y=plant.n_y, ts=plant.ts)
     runs = load_runs(data, plant, window, hp.val_fraction)
-    x_t, a_t, x_v, a_v = split(runs, spec, mod.ACTION_KIND, hp.val_fraction)
+    x_t, a_t, x_v, a_v, c_t, c_v = split(runs, spec, mod.ACTION_KIND, hp.val_fraction, plant)
+    if not hp.censor_at_limits:
+        c_t, c_v = np.zeros_like(c_t), np.zeros_like(c_v)
 
     policy = mod.build(plant.n_u, plant.n_y, window)
     policy.fit_normalisation(x_t, a_t)
@@ -261,8 +326,9 @@ def train_imitation(arch: str, plant_name: str, data: list[str], out: str, hp: H
     w_v = sample_weights(a_v, hp.sample_weighting, rms)
     extra = {}
     if hasattr(policy, "init_linear_path"):
-        extra["linear_path_r2"] = policy.init_linear_path(x_t, a_t, w_t)
-    result = fit(policy, x_t, a_t, x_v, a_v, hp, device, w_t, w_v, desc=f"{arch} {plant.name}")
+        extra["linear_path_r2"] = policy.init_linear_path(x_t, a_t, w_t, c_t)
+    extra["samples_at_limits"] = int(np.count_nonzero(np.any(c_t != 0, axis=1)))
+    result = fit(policy, x_t, a_t, x_v, a_v, hp, device, w_t, w_v, desc=f"{arch} {plant.name}", c_t=c_t, c_v=c_v)
     policy.to("cpu")
 
     with torch.no_grad():
