@@ -92,7 +92,8 @@ def load_suite(path: str | Path) -> Suite:
             raise sec.error("setpoints", sps, f"a list of set points with {spec.n_y} numbers each")
         arr = np.array(sps, float)
         if np.any(arr < spec.y_min) or np.any(arr > spec.y_max):
-            raise sec.error("setpoints", sps, f"values inside the output range {spec.y_min.tolist()}..{spec.y_max.tolist()}")
+            raise sec.error("setpoints", sps,
+                            f"values inside the output range {spec.y_min.tolist()}..{spec.y_max.tolist()}")
         plants.append(SuitePlant(spec.name, str(file), sec.get_str("family", "other"),
                                  tuple(tuple(float(v) for v in s) for s in sps), sec.get_bool("held_out", False)))
     names = [p.name for p in plants]
@@ -161,9 +162,8 @@ def _train_lstmsnn(job: JobSpec, spec, work: Path) -> tuple[Path, dict]:
 def _train_ddpg(job: JobSpec, spec, work: Path) -> tuple[Path, dict]:
     from dataclasses import replace
 
-    from neuroctl.trainer.ddpg import train
+    from neuroctl.trainer.ddpg import export, train
     from neuroctl.trainer.ddpg_settings import check_config, derive_config
-    from neuroctl.trainer.export import ExportRecord, export_policy
 
     cfg, why = derive_config(spec, seed=job.seed)
     if job.budget.ddpg_steps:
@@ -171,17 +171,9 @@ def _train_ddpg(job: JobSpec, spec, work: Path) -> tuple[Path, dict]:
     cfg = check_config(cfg, spec)
     out = work / f"{spec.name}_ddpg.onnx"
     result = train(cfg, spec, progress=False, log_path=out.with_name(out.stem + ".train.jsonl"))
-    u_min, u_max, du_max = result.limits
     command = f"neuroctl train ddpg --plant {Path(job.plant.path).name} --seed {job.seed}" + (
         f" --steps {job.budget.ddpg_steps}" if job.budget.ddpg_steps else "") + f" --out {out.name}"
-    record = ExportRecord(algorithm="ddpg", command=command, seed=job.seed, duration_s=round(result.duration_s, 1),
-                          arch=f"actor MLP {cfg.hidden[0]}-{cfg.hidden[1]} ReLU, no biases",
-                          hyperparameters={"preset": "auto", **cfg.to_dict(), "derived_from": why},
-                          metrics={"best": {k: result.best[k] for k in ("step", "worst_oe") if k in result.best},
-                                   "env_steps": result.steps, "episodes": result.episodes})
-    export_policy(result.actor, out, plant=spec, features=result.features, action_kind=cfg.action_kind,
-                  record=record, normalisation="inside the graph (trainer.ddpg.input_map), K^-1-decoupled error window",
-                  u_min=u_min, u_max=u_max, du_max=du_max, parity_samples=result.parity_windows)
+    export(result, spec, out, command=command, preset="auto", extra_hyperparameters={"derived_from": why})
     return out, {"env_steps": result.steps, "episodes": result.episodes, "best_step": result.best.get("step"),
                  "first_pass": result.first_pass}
 
