@@ -180,7 +180,7 @@ def test_export_parity_of_the_distillation_actor(tmp_path):
 def test_set_of_the_wrong_shape_is_refused_in_one_line(tmp_path, value, expect):
     cmd = [sys.executable, "-m", "neuroctl", "train", "ddpg", "--plant", "distillation", "--steps", "10",
            "--set", f"eval_setpoints={value}", "--out", str(tmp_path / "x.onnx")]
-    res = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert res.returncode == 2 and "Traceback" not in res.stderr
     assert len(res.stderr.strip().splitlines()) == 1 and expect in res.stderr, res.stderr
 

@@ -230,7 +230,6 @@ def run_job(job: JobSpec) -> dict:
         if old.get("key") == job.key():
             return old
     torch.set_num_threads(1)
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
     work = Path(job.out_dir)
     work.mkdir(parents=True, exist_ok=True)
     spec = load_plant_spec(job.plant.path)
@@ -253,13 +252,19 @@ def run_job(job: JobSpec) -> dict:
 
 
 # -- executors and the report --------------------------------------------------------------------
+# One thread for every numerical library in every worker, whichever executor starts it: the same
+# arithmetic in the same order, so the same numbers (and no oversubscribed cores).
+SINGLE_THREAD_ENV = {k: "1" for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
+
 def _pool_map(jobs: list[JobSpec], workers: int, on_done: Callable[[dict], None]) -> list[dict]:
     if workers <= 1:
         return [_done(run_job(j), on_done) for j in jobs]
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
-    # spawn: a fresh interpreter per worker, as a Ray worker is (no forked torch or OSQP state).
+    # spawn: a fresh interpreter per worker, as a Ray worker is (no forked torch or OSQP state);
+    # it inherits this environment, so its libraries start single-threaded.
+    os.environ.update(SINGLE_THREAD_ENV)
     with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as ex:
         futures = {ex.submit(run_job, j): j for j in jobs}
         done = {futures[f].plant.name: _done(f.result(), on_done) for f in as_completed(futures)}
@@ -295,10 +300,12 @@ def _ray_init(ray, address: str, workers: int, tries: int = 3) -> None:
     for attempt in range(tries):
         try:
             if address == "local":
+                os.environ.update(SINGLE_THREAD_ENV)   # the local raylet and its workers inherit it
                 ray.init(num_cpus=max(1, workers), include_dashboard=False, log_to_driver=False,
                          object_store_memory=80 * 1024**2, configure_logging=False)
             else:
-                ray.init(address=address, log_to_driver=False, configure_logging=False)
+                ray.init(address=address, log_to_driver=False, configure_logging=False,
+                         runtime_env={"env_vars": SINGLE_THREAD_ENV})
             return
         except Exception as exc:  # noqa: BLE001 - ray raises a bare Exception for a startup timeout
             ray.shutdown()
