@@ -16,6 +16,13 @@ architectures (docs/imitation.md):
            do not depend on absolute levels, so it extrapolates beyond the training set points
   nn       the paper's memory-less NN-only baseline: [u[k-1], y[k], y_sp[k]] -> u[k]
   lstm     the paper's LSTM-only baseline: 2-layer LSTM over 5 samples of [u, y, y_sp] -> u[k]
+  lstmsnn_inc
+           lstmsnn whose LSTM reads per-sample increments (u[j-1]-u[j-2], y[j]-y[j-1], ...) over a
+           window of 6 samples, so that it can also be exported stateful (--stateful)
+
+--stateful (lstm, lstmsnn_inc) also writes OUT-stem.stateful.onnx: the same trained policy with
+its LSTM states as graph inputs/outputs, one cell step per sample instead of rerunning the
+window; it computes the same function (docs/performance.md, "Stateful export").
 
 The last 10 % of every data set is held out for validation; training stops early when the
 validation loss stops improving, and the best epoch is exported.  One CPU thread by default
@@ -25,9 +32,11 @@ example:
   neuroctl mpc-data --plant paper_machine --profile jump --samples 100000 --seed 1 --out data/pm_jump.npz
   neuroctl train imitation --arch lstmsnn --plant paper_machine --data data/pm_*.npz \\
       --out exported_models/paper_machine_lstmsnn.onnx
+  neuroctl train imitation --arch lstmsnn_inc --plant paper_machine --data data/pm_*.npz \\
+      --out out/pm_lstmsnn_inc.onnx --stateful
 """
 
-ARCH_CHOICES = ("lstmsnn", "nn", "lstm")
+ARCH_CHOICES = ("lstmsnn", "nn", "lstm", "lstmsnn_inc")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -44,6 +53,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--lr", type=float, default=None, help="learning rate (default from the hyperparameters)")
     p.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"),
                    help="auto: CUDA if available, else CPU (default)")
+    p.add_argument("--stateful", action="store_true",
+                   help="also export OUT-stem.stateful.onnx, one LSTM cell step per sample (lstm, lstmsnn_inc)")
 
 
 def command_line(args: argparse.Namespace) -> str:
@@ -55,6 +66,8 @@ def command_line(args: argparse.Namespace) -> str:
         if value is not None:
             parts += [flag, str(value)]
     parts += ["--device", args.device]
+    if args.stateful:
+        parts.append("--stateful")
     return shlex.join(parts)
 
 
@@ -73,8 +86,11 @@ def main(args: argparse.Namespace) -> int:
 
     hp = Hyperparameters.for_arch(args.arch, seed=args.seed, window=args.window, epochs=args.epochs,
                                   batch_size=args.batch_size, lr=args.lr)
-    res = train_imitation(args.arch, args.plant, args.data, args.out, hp, args.device, command_line(args))
+    res = train_imitation(args.arch, args.plant, args.data, args.out, hp, args.device, command_line(args),
+                          stateful=args.stateful)
     rmse = ", ".join(f"{v:.4g}" for v in res["validation_rmse_action_units"])
     print(f"wrote {args.out} and {res['manifest']} in {res['duration_s']:.1f} s "
           f"(best epoch {res['best_epoch']} of {res['epochs_run']}, validation RMSE {rmse})")
+    if "stateful_manifest" in res:
+        print(f"wrote the stateful export {res['stateful_manifest']}")
     return 0

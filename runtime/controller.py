@@ -107,19 +107,15 @@ class ControllerCore:
         self._sess = session
         self._increment = manifest.action_kind == INCREMENT
         self.history = History(manifest.features)
-        # Preallocated model input: History writes each window into its own buffer and returns a
-        # view of it; the feed dict is reused and only its value is swapped.
-        self._in_name = manifest.input_name
-        self._feed = {manifest.input_name: self.history.buf}
-        self._out_names = [manifest.output_name]
+        self._model = _BoundModel(session, manifest, self.history)
         # The limit arithmetic runs on Python floats (``limit_floats``: faster for a few inputs).
         self._u_min = self.limits.u_min.tolist()
         self._u_max = self.limits.u_max.tolist()
         self._du_max = self.limits.du_max.tolist()
         self._safe_list = None if self._safe_u is None else self._safe_u.tolist()
         self._u: list[float] = [0.0] * self.n_u   # u[k-1] before a step, u[k] after
-        self._y = np.zeros(self.n_y)               # last valid measurement
-        self._sp = np.zeros(self.n_y)              # set point in force
+        self._y: list[float] = [0.0] * self.n_y    # last valid measurement
+        self._sp: list[float] = [0.0] * self.n_y   # set point in force
         self.counters = CoreCounters()
         self.mode = "model"
         self.fallback_reason: str | None = None
@@ -151,6 +147,7 @@ class ControllerCore:
             raise ValueError(f"u0 must be {self.n_u} finite numbers, got {u0.tolist()}")
         self._u = u0.tolist()
         self.history.reset()
+        self._model.reset()
         self.counters = CoreCounters()
         self.mode, self.fallback_reason, self.last_t, self.last_raw = "model", None, None, None
         self._have_y = self._have_sp = False
@@ -168,15 +165,18 @@ class ControllerCore:
 
     def update(self, y, y_sp, t: float) -> np.ndarray:
         """Sample k: read y[k] and y_sp[k], return u[k] (a fresh array) to apply over [k, k+1)."""
-        if self._accept(y_sp, self._sp, "setpoint"):
-            self._have_sp = True
-        if not self._accept(y, self._y, "y"):
+        n = self.n_y
+        sp = _checked(y_sp, n, self.counters.rejected, "setpoint")
+        if sp is not None:
+            self._sp, self._have_sp = sp, True
+        yv = _checked(y, n, self.counters.rejected, "y")
+        if yv is None:
             return self._fallback_step(t, INVALID_MEASUREMENT, pushed=False)
-        self._have_y = True
+        self._y, self._have_y = yv, True
         if not self._have_sp:
             return self._fallback_step(t, NO_SETPOINT, pushed=False)
-        self._feed[self._in_name] = self.history.push(self._y, self._sp, self._u)
-        raw = self._sess.run(self._out_names, self._feed)[0][0].tolist()
+        self.history.push(yv, self._sp, self._u)
+        raw = self._model.step()
         self.last_raw = raw
         cmd = [p + r for p, r in zip(self._u, raw)] if self._increment else raw
         for v in cmd:
@@ -196,8 +196,11 @@ class ControllerCore:
     def _fallback_step(self, t: float, reason: str, *, pushed: bool) -> np.ndarray:
         if not pushed and self._have_y and self._have_sp:
             # One row per sample even without news, so the window's u_prev rows stay the inputs
-            # really applied and the model resumes on a coherent window.
+            # really applied and the model resumes on a coherent window.  A stateful model steps
+            # its state over the same row (its output unused), so on recovery it holds exactly
+            # what the windowed form would compute from the window.
             self.history.push(self._y, self._sp, self._u)
+            self._model.advance()
         self._limit(list(self._u) if self.fallback_policy.mode == "hold" else self._safe_list)
         c = self.counters
         c.steps += 1
@@ -215,20 +218,93 @@ class ControllerCore:
         if bound_hit:
             _bump(self.counters.limited, "bounds")
 
-    def _accept(self, value, into: np.ndarray, what: str) -> bool:
-        """Copy a valid vector into ``into``; count and refuse anything else."""
+
+def _checked(value, n: int, rejected: dict[str, int], what: str) -> list[float] | None:
+    """``value`` as n finite floats, or None after counting why not (type, length, non-finite)."""
+    if type(value) is np.ndarray and value.dtype.kind == "f":
+        vals = value.ravel().tolist()   # the common case: skip the conversion
+    else:
         try:
-            a = np.asarray(value, dtype=float)
+            vals = np.asarray(value, dtype=float).ravel().tolist()
         except (TypeError, ValueError):
-            _bump(self.counters.rejected, f"{what}_type")
-            return False
-        if a.size != into.size:
-            _bump(self.counters.rejected, f"{what}_length")
-            return False
-        vals = a.tolist() if a.ndim == 1 else a.reshape(-1).tolist()
-        for v in vals:
-            if not isfinite(v):
-                _bump(self.counters.rejected, f"{what}_nonfinite")
-                return False
-        into[:] = vals
-        return True
+            _bump(rejected, f"{what}_type")
+            return None
+    if len(vals) != n:
+        _bump(rejected, f"{what}_length")
+        return None
+    for v in vals:
+        if not isfinite(v):
+            _bump(rejected, f"{what}_nonfinite")
+            return None
+    return vals
+
+
+class _BoundModel:
+    """The session with its inputs and outputs bound once to preallocated buffers.
+
+    ``session.run`` builds a feed dict, validates names and allocates an output per call; for
+    a graph of a few microseconds that is a third of the step.  Here every input and output is
+    an ``OrtValue`` over memory we own, bound once per History window view (the window slides
+    over a buffer, so there is one view per offset) and, for a stateful graph, per state
+    buffer: the states are double-buffered, step k reads set k % 2 and writes the other, so
+    no state is ever copied.  Names, types and shapes were checked when the session opened.
+    """
+
+    def __init__(self, session, manifest: Manifest, history: History) -> None:
+        from onnxruntime import OrtValue
+
+        self._history = history
+        self._run = session._sess.run_with_iobinding  # the public wrapper only forwards to it
+        self._out = np.zeros((1, manifest.n_u), np.float32)
+        self._out_row = self._out[0]
+        out_value = OrtValue.ortvalue_from_numpy(self._out)
+        states = manifest.state
+        self._state = [[np.zeros(st.shape, np.float32) for st in states] for _ in range(2)]
+        self._prime = manifest.state_prime_steps
+        self._values = [out_value]  # OrtValues must outlive the bindings that use them
+        self._bindings: list[list] = []   # [state set][window offset]
+        for side in range(2 if states else 1):
+            per_offset = []
+            for view in history.views:
+                b = session.io_binding()
+                v = OrtValue.ortvalue_from_numpy(view)
+                b.bind_ortvalue_input(manifest.input_name, v)
+                b.bind_ortvalue_output(manifest.output_name, out_value)
+                self._values.append(v)
+                for st, now, nxt in zip(states, self._state[side], self._state[1 - side]):
+                    vi, vo = OrtValue.ortvalue_from_numpy(now), OrtValue.ortvalue_from_numpy(nxt)
+                    b.bind_ortvalue_input(st.input, vi)
+                    b.bind_ortvalue_output(st.output, vo)
+                    self._values += [vi, vo]
+                per_offset.append(b._iobinding)
+            self._bindings.append(per_offset)
+        self._side = 0
+        self._stateful = bool(states)
+        self._fresh = True
+
+    def reset(self) -> None:
+        for buffers in self._state:
+            for a in buffers:
+                a.fill(0.0)
+        self._side, self._fresh = 0, True
+
+    def _run_once(self) -> None:
+        self._run(self._bindings[self._side][self._history.offset], None)
+        if self._stateful:
+            self._side ^= 1
+
+    def advance(self) -> None:
+        """Run the graph on the window just pushed (its output unused): the state follows the rows."""
+        if self._stateful:
+            self.step()
+
+    def step(self) -> list[float]:
+        """The model's output for the window just pushed, as floats."""
+        if self._fresh:
+            # The windowed form pads the first window with copies of its first row, i.e. a plant
+            # resting there forever; the state reaches the same point after prime_steps runs.
+            self._fresh = False
+            for _ in range(self._prime):
+                self._run_once()
+        self._run_once()
+        return self._out_row.tolist()

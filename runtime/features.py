@@ -99,16 +99,17 @@ class History:
     than the model call of a small network); once every ``window`` samples the last rows are
     moved back to the top.  Rows are built from plain floats: for the handful of values of a
     process loop that is several times cheaper than a numpy call per signal.  ``push`` returns
-    the window to feed onnxruntime, ``buf`` is always the current one.
+    the window to feed onnxruntime, ``buf`` is always the current one (``views[offset]``; a
+    caller may bind every view once, as the controller core does).
     """
 
     def __init__(self, spec: FeatureSpec) -> None:
         self.spec = spec
         w = spec.window
         self._rows = np.zeros((2 * w, spec.width), dtype=np.float32)
-        self._views = [self._rows[s:s + w][None] for s in range(w + 1)]  # one view per offset
+        self.views = [self._rows[s:s + w][None] for s in range(w + 1)]  # one view per offset
         self._start = 0
-        self.buf = self._views[0]
+        self.buf = self.views[0]
         self._signals = spec.signals
         self._need_e = any(s in ("e", "e_int") for s in spec.signals)
         self._lim = float(spec.e_int_limit) if spec.e_int_limit else 0.0
@@ -118,7 +119,7 @@ class History:
     def reset(self) -> None:
         self._filled = False
         self._start = 0
-        self.buf = self._views[0]
+        self.buf = self.views[0]
         self._e_int = [0.0] * self.spec.n_y
 
     def push(self, y, y_sp, u_prev) -> np.ndarray:
@@ -151,6 +152,10 @@ class History:
                 start = 0
             rows[start + w - 1] = row
             self._start = start
-        self.buf = self._views[self._start]
+        self.buf = self.views[self._start]
         return self.buf
 
+    @property
+    def offset(self) -> int:
+        """Index into ``views`` of the current window (``buf is views[offset]``)."""
+        return self._start

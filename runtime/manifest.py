@@ -51,7 +51,9 @@ TOP_KEYS = (
     "normalisation", "training", "created", "neuroctl_version",
 )
 PLANT_KEYS = ("name", "ts", "n_u", "n_y", "inputs", "outputs")
-ONNX_KEYS = ("opset", "input", "output", "dtype")
+ONNX_KEYS = ("opset", "input", "output", "dtype", "state")
+STATE_KEYS = ("tensors", "prime_steps")
+STATE_TENSOR_KEYS = ("input", "output", "shape")
 FEATURE_KEYS = ("signals", "window", "width", "e_int_limit")
 BOUND_KEYS = ("u_min", "u_max", "du_max")
 # metadata_props keys (ONNX: string -> string).  Every key we write starts with "neuroctl".
@@ -64,6 +66,15 @@ SIDECAR_ONLY = ("sha256", "created", "training.duration_s", "training.duration_n
 _SHA256 = re.compile(r"^[0-9a-f]{64}$")
 # Relative tolerance when comparing sample times and bounds written as decimal floats in JSON/YAML.
 _TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class StateTensor:
+    """One recurrent state of a stateful graph: fed as ``input``, its next value read from ``output``."""
+
+    input: str
+    output: str
+    shape: tuple[int, ...]
 
 
 @dataclass(frozen=True)
@@ -93,6 +104,8 @@ class Manifest:
     training: dict[str, Any]
     created: str | None = None
     neuroctl_version: str | None = None
+    state: tuple[StateTensor, ...] = ()   # recurrent state carried between samples (stateful graphs)
+    state_prime_steps: int = 0            # extra runs on the first window after a reset
     raw: dict[str, Any] = field(default_factory=dict, repr=False)
 
     def error(self, key: str, value: Any, expected: str) -> ConfigError:
@@ -191,6 +204,7 @@ def parse_manifest(data: dict[str, Any], path: str | Path) -> Manifest:
     input_name = _nonempty_str(onnx, "input")
     output_name = _nonempty_str(onnx, "output")
     dtype = onnx.get_str("dtype", choices=("float32",))
+    state, prime_steps = _state(onnx, (input_name, output_name))
 
     feats = _section(top, "features")
     feats.unknown_keys(FEATURE_KEYS)
@@ -237,8 +251,35 @@ def parse_manifest(data: dict[str, Any], path: str | Path) -> Manifest:
         ts=ts, n_u=n_u, n_y=n_y, inputs=inputs, outputs=outputs, opset=opset, input_name=input_name,
         output_name=output_name, dtype=dtype, features=spec, action_kind=action_kind, u_min=u_min,
         u_max=u_max, du_max=du_max, normalisation=dict(norm.data), training=training, created=created,
-        neuroctl_version=version, raw=data,
+        neuroctl_version=version, state=state, state_prime_steps=prime_steps, raw=data,
     )
+
+
+def _state(onnx: Section, taken: tuple[str, str]) -> tuple[tuple[StateTensor, ...], int]:
+    """``onnx.state``: the recurrent tensors of a stateful graph (docs/manifest.md, "Stateful models")."""
+    if not onnx.has("state"):
+        return (), 0
+    sec = onnx.section("state")
+    sec.unknown_keys(STATE_KEYS)
+    raw = sec.raw("tensors")
+    if not isinstance(raw, list) or not raw:
+        raise sec.error("tensors", raw, "a non-empty list of {input, output, shape}")
+    tensors, names = [], set(taken)
+    for i, item in enumerate(raw):
+        key = f"tensors[{i}]"
+        if not isinstance(item, dict) or set(item) != set(STATE_TENSOR_KEYS):
+            raise sec.error(key, item, "an object with exactly the keys input, output, shape")
+        inp, out, shape = item["input"], item["output"], item["shape"]
+        for what, name in (("input", inp), ("output", out)):
+            if not isinstance(name, str) or not name.strip() or name in names:
+                raise sec.error(f"{key}.{what}", name, "a tensor name used once in the graph's inputs and outputs")
+            names.add(name)
+        if (not isinstance(shape, list) or not shape or len(shape) > 4
+                or not all(isinstance(d, int) and not isinstance(d, bool) and 1 <= d <= 4096 for d in shape)):
+            raise sec.error(f"{key}.shape", shape, "a list of 1 to 4 positive integer dimensions (at most 4096 each)")
+        tensors.append(StateTensor(inp, out, tuple(shape)))
+    prime = sec.get_int("prime_steps", min=0) if sec.has("prime_steps") else 0
+    return tuple(tensors), prime
 
 
 def _section(top: Section, key: str) -> Section:
@@ -399,29 +440,46 @@ def check_session_io(manifest: Manifest, sess: onnxruntime.InferenceSession) -> 
     """Names, element type and shapes of the graph against the manifest, then one trial inference."""
     fs = manifest.features
     ins, outs = sess.get_inputs(), sess.get_outputs()
-    if len(ins) != 1 or ins[0].name != manifest.input_name:
-        raise manifest.error("onnx.input", manifest.input_name,
-                             f"the graph's only input; the graph has inputs {[i.name for i in ins]}")
-    if len(outs) != 1 or outs[0].name != manifest.output_name:
-        raise manifest.error("onnx.output", manifest.output_name,
-                             f"the graph's only output; the graph has outputs {[o.name for o in outs]}")
-    for arg, key in ((ins[0], "onnx.input"), (outs[0], "onnx.output")):
+    want_in = [manifest.input_name] + [s.input for s in manifest.state]
+    want_out = [manifest.output_name] + [s.output for s in manifest.state]
+    what = "inputs" if not manifest.state else "inputs (the features, then onnx.state's inputs)"
+    if sorted(i.name for i in ins) != sorted(want_in):
+        key = "onnx.input" if not manifest.state else "onnx.state"
+        raise manifest.error(key, want_in if manifest.state else manifest.input_name,
+                             f"the graph's {what}; the graph has inputs {[i.name for i in ins]}")
+    if sorted(o.name for o in outs) != sorted(want_out):
+        key = "onnx.output" if not manifest.state else "onnx.state"
+        raise manifest.error(key, want_out if manifest.state else manifest.output_name,
+                             f"the graph's outputs; the graph has outputs {[o.name for o in outs]}")
+    by_name = {a.name: a for a in [*ins, *outs]}
+    for arg in by_name.values():
         if arg.type != "tensor(float)":
-            raise manifest.error("onnx.dtype", manifest.dtype,
-                                 f"the element type of {key} '{arg.name}', which is {arg.type}")
-    _check_shape(manifest, "features.window/width", ins[0].shape, [fs.window, fs.width], "input")
-    _check_shape(manifest, "plant.n_u", outs[0].shape, [manifest.n_u], "output")
+            raise manifest.error("onnx.dtype", manifest.dtype, f"the element type of '{arg.name}', which is {arg.type}")
+    _check_shape(manifest, "features.window/width", by_name[manifest.input_name].shape, [fs.window, fs.width],
+                 "input")
+    _check_shape(manifest, "plant.n_u", by_name[manifest.output_name].shape, [manifest.n_u], "output")
+    for i, st in enumerate(manifest.state):
+        for name in (st.input, st.output):
+            shape = by_name[name].shape
+            if len(shape) != len(st.shape) or any(isinstance(d, int) and d != w for d, w in zip(shape, st.shape)):
+                raise manifest.error(f"onnx.state.tensors[{i}].shape", list(st.shape),
+                                     f"the shape of the graph's '{name}', which is {shape}")
     # Symbolic dimensions (allowed) are only settled by running the graph once.
-    x = np.zeros((1, fs.window, fs.width), np.float32)
+    feed = {manifest.input_name: np.zeros((1, fs.window, fs.width), np.float32)}
+    feed.update({st.input: np.zeros(st.shape, np.float32) for st in manifest.state})
     try:
-        got = sess.run([manifest.output_name], {manifest.input_name: x})[0]
+        got = sess.run(want_out, feed)
     except Exception as exc:  # noqa: BLE001
         raise manifest.error("features", manifest.raw.get("features"),
                              f"a window the graph accepts ({type(exc).__name__}: {str(exc)[:200]})") from None
-    if got.dtype != np.float32 or got.shape != (1, manifest.n_u):
+    if got[0].dtype != np.float32 or got[0].shape != (1, manifest.n_u):
         raise manifest.error("plant.n_u", manifest.n_u,
                              f"an output of shape [1, {manifest.n_u}] float32 for batch 1; "
-                             f"got {list(got.shape)} {got.dtype}")
+                             f"got {list(got[0].shape)} {got[0].dtype}")
+    for i, (st, value) in enumerate(zip(manifest.state, got[1:])):
+        if value.shape != st.shape:
+            raise manifest.error(f"onnx.state.tensors[{i}].shape", list(st.shape),
+                                 f"the shape of the graph's '{st.output}' when run, which is {list(value.shape)}")
 
 
 def _check_shape(manifest: Manifest, key: str, shape: list, want: list[int], which: str) -> None:

@@ -88,6 +88,16 @@ def export_policy(
             dynamo=False,
         )
 
+    manifest = build_manifest(out, plant=plant, features=features, action_kind=action_kind, record=record,
+                              normalisation=normalisation, u_min=u_min, u_max=u_max, du_max=du_max)
+    write_model(out, buf.getvalue(), manifest)
+    check_parity(policy, out, features, parity_samples, tolerance)
+    return write_sidecar(out, manifest)
+
+
+def build_manifest(out: Path, *, plant: PlantSpec, features: FeatureSpec, action_kind: str, record: ExportRecord,
+                   normalisation: str, u_min=None, u_max=None, du_max=None, state: dict | None = None) -> dict:
+    """The manifest of the model file ``out`` (sha256 still empty); ``state``: ``onnx.state`` of a stateful graph."""
     manifest = manifest_data(
         name=out.stem, model_file=out.name, plant=plant, opset=OPSET, input_name=INPUT_NAME,
         output_name=OUTPUT_NAME, features=features, action_kind=action_kind,
@@ -96,9 +106,18 @@ def export_policy(
         training={k: v for k, v in record.__dict__.items() if v is not None},
         created=dt.datetime.now(dt.timezone.utc).replace(microsecond=0).isoformat(), neuroctl_version=_version(),
     )
-    # The file describes itself: the manifest (less its sidecar-only keys) in metadata_props.
-    out.write_bytes(with_metadata(buf.getvalue(), embedded_metadata(manifest)))
-    check_parity(policy, out, features, parity_samples, tolerance)
+    if state is not None:
+        manifest["onnx"]["state"] = state
+    return manifest
+
+
+def write_model(out: Path, onnx_bytes: bytes, manifest: dict) -> None:
+    """The ONNX file, describing itself: the manifest (less its sidecar-only keys) in metadata_props."""
+    out.write_bytes(with_metadata(onnx_bytes, embedded_metadata(manifest)))
+
+
+def write_sidecar(out: Path, manifest: dict) -> Path:
+    """The manifest beside ``out``, with the sha256 of the file as written; returns its path."""
     manifest["sha256"] = sha256_file(out)
     mpath = manifest_path_for(out)
     parse_manifest(manifest, mpath)  # what we write is what the runtime reads

@@ -53,6 +53,22 @@ class LSTMPolicy(nn.Module):
         """(batch, 5, width) window in engineering units -> (batch, n_u) u[k]."""
         return self.forward_normalised(x) * self.a_std + self.a_mean
 
+    # -- the two halves the stateful export composes (trainer.imitation.stateful) ---------------
+    lstm_steps = 5  # set per instance in build(): the window length
+
+    def lstm_rows(self, x: torch.Tensor) -> torch.Tensor:
+        """The LSTM's input rows: each window row standardised on its own."""
+        return (x - self.x_mean) / self.x_std
+
+    @torch.no_grad()
+    def stateful_parts(self) -> dict:
+        """The windowed computation as matrices, for ``trainer.imitation.stateful.build_graph``."""
+        steps = int(self.lstm_steps)
+        return {"row_width": self.x_mean.numel(), "rows_offset": self.x_mean.repeat(steps).numpy(),
+                "rows_scale": self.x_std.repeat(steps).numpy(), "head": self.head.weight.T.numpy(),
+                "head_bias": self.head.bias.numpy(), "out_scale": self.a_std.numpy(),
+                "out_offset": self.a_mean.numpy()}
+
     def describe_normalisation(self) -> str:
         return ("inputs [u_prev, y, y_sp] standardised with the training set's mean/std "
                 f"(mean {self.x_mean.tolist()}, std {self.x_std.tolist()}); output u = net * "
@@ -60,4 +76,6 @@ class LSTMPolicy(nn.Module):
 
 
 def build(n_u: int = 1, n_y: int = 1, window: int = WINDOW) -> LSTMPolicy:
-    return LSTMPolicy(width=n_u + 2 * n_y, n_u=n_u)
+    policy = LSTMPolicy(width=n_u + 2 * n_y, n_u=n_u)
+    policy.lstm_steps = window
+    return policy

@@ -25,10 +25,14 @@ from neuroctl.runtime.yamlconf import UserError
 from neuroctl.trainer.export import ExportRecord, export_policy, sha256_file
 from neuroctl.trainer.imitation import lstm as lstm_arch
 from neuroctl.trainer.imitation import lstmsnn as lstmsnn_arch
+from neuroctl.trainer.imitation import lstmsnn_inc as lstmsnn_inc_arch
 from neuroctl.trainer.imitation import nn as nn_arch
 from tqdm import tqdm
 
-ARCHS: dict[str, ModuleType] = {"lstmsnn": lstmsnn_arch, "nn": nn_arch, "lstm": lstm_arch}
+ARCHS: dict[str, ModuleType] = {"lstmsnn": lstmsnn_arch, "nn": nn_arch, "lstm": lstm_arch,
+                                 "lstmsnn_inc": lstmsnn_inc_arch}
+STATEFUL_ARCHS = ("lstm", "lstmsnn_inc")  # LSTM rows that never change once read (trainer.imitation.stateful)
+PARITY_TRAJECTORY = 2000  # samples of one data set on which the stateful export must match the windowed
 
 
 @dataclass
@@ -69,6 +73,7 @@ class Hyperparameters:
         # about 3 minutes on 2 CPU cores; the loss curves (PNG beside each model) show the plateau.
         base = {"lstmsnn": {"window": None, "sample_weighting": "action2", "epochs": 6, "patience": 4,
                             "min_epoch_fraction": 0.5},
+                "lstmsnn_inc": {"window": 6, "sample_weighting": "action2", "epochs": 6},
                 "nn": {"window": 1, "epochs": 20}, "lstm": {"window": 5, "epochs": 8}}[arch]
         return cls(**{**base, **{k: v for k, v in overrides.items() if v is not None}})
 
@@ -296,8 +301,12 @@ def loss_plot_path(out: Path) -> Path:
 
 
 def train_imitation(arch: str, plant_name: str, data: list[str], out: str, hp: Hyperparameters,
-                    device_name: str = "auto", command: str = "") -> dict:
-    """The whole job: returns the manifest's training metrics."""
+                    device_name: str = "auto", command: str = "", stateful: bool = False) -> dict:
+    """The whole job: returns the manifest's training metrics.
+
+    ``stateful``: also write ``<out stem>.stateful.onnx``, the same trained policy exported with
+    one LSTM cell step per sample (``trainer.imitation.stateful``; ``lstm`` and ``lstmsnn_inc``).
+    """
     torch.set_num_threads(1)  # 2 threads were 10-150x slower for these small batches on 2 cores
     t0 = time.perf_counter()
     torch.manual_seed(hp.seed)
@@ -311,7 +320,10 @@ def train_imitation(arch: str, plant_name: str, data: list[str], out: str, hp: H
         hp = dataclasses.replace(hp, window=window)
     if window < 1:
         raise UserError(f"--window must be >= 1, got {window}")
-    if arch == "lstmsnn" and window < 2:
+    if stateful and arch not in STATEFUL_ARCHS:
+        raise UserError(f"--stateful needs an architecture whose LSTM rows do not change once read "
+                        f"({', '.join(STATEFUL_ARCHS)}); {arch!r} reruns its window every sample")
+    if arch in ("lstmsnn", "lstmsnn_inc") and window < 2:
         raise UserError("--window must be >= 2 for lstmsnn (its features are differences along the window)")
     spec = FeatureSpec(signals=mod.SIGNALS, window=window, n_u=plant.n_u, n_y=plant.n_y, ts=plant.ts)
     runs = load_runs(data, plant, window, hp.val_fraction)
@@ -370,4 +382,13 @@ def train_imitation(arch: str, plant_name: str, data: list[str], out: str, hp: H
     manifest["training"]["duration_s"] = round(time.perf_counter() - t0, 2)
     manifest["training"]["duration_note"] = "wall time of the whole command: loading, fitting, export and parity check"
     mpath.write_text(json.dumps(manifest, indent=2) + "\n")
-    return {"manifest": str(mpath), "duration_s": manifest["training"]["duration_s"], **metrics}
+    result = {"manifest": str(mpath), "duration_s": manifest["training"]["duration_s"], **metrics}
+    if stateful:
+        from neuroctl.trainer.imitation.stateful import export_stateful
+
+        trajectory = windows_and_actions(spec, runs[0], mod.ACTION_KIND)[0][:PARITY_TRAJECTORY]
+        spath = out_path.with_name(out_path.stem + ".stateful.onnx")
+        result["stateful_manifest"] = str(export_stateful(
+            policy, spath, windows=trajectory, plant=plant, features=spec, action_kind=mod.ACTION_KIND,
+            record=record, normalisation=policy.describe_normalisation()))
+    return result
