@@ -28,6 +28,7 @@ COMMANDS = [
     ("router", "neuroctl.cmd_router"),
     ("monitor", "neuroctl.cmd_monitor"),
     ("suite", "neuroctl.cmd_suite"),
+    ("bench", "neuroctl.cmd_bench"),
 ]
 
 EPILOG = """\

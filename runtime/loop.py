@@ -49,7 +49,8 @@ the end; all plain JSON types):
 
     format "neuroctl.status/1", model, timing, mode ("model"|"fallback"), fallback_reason, stale,
     steps, model_steps, fallback_steps {reason: n}, fallback_entries, stale_periods,
-    deadline_misses, jitter_us {last, mean, max} (periodic), last_step_us, max_step_us,
+    deadline_misses, jitter_us {last, mean, max, p50, p99} (periodic; percentiles to 1 us), last_step_us,
+    max_step_us,
     rejected {transport: {...}, loop: {...}, core: {...}}, limited {rate, bounds}, received, sent,
     link {lost, restarts, resent, send_errors} (or null), u, y, setpoint, setpoint_target, uptime_s,
     t (sample time of the last step), ts, limits {u_min, u_max, du_max, setpoint_min, setpoint_max,
@@ -73,6 +74,7 @@ if TYPE_CHECKING:
     from neuroctl.runtime.transport.base import Sample, Transport
 
 STATUS_FORMAT = "neuroctl.status/1"
+JITTER_BINS_US = 10_000  # 1 us bins up to 10 ms (the last bin holds everything later): percentiles in O(1) memory
 MAX_WAIT_S = 0.05  # longest single wait in wall seconds, so stop() is honoured within ~50 ms
 
 
@@ -137,6 +139,7 @@ class ControlLoop:
         self.rejected: dict[str, int] = {}
         self._jitter_last = self._jitter_sum = self._jitter_max = 0.0
         self._jitter_n = 0
+        self._jitter_hist = [0] * (JITTER_BINS_US + 1)
         self.last_step_us = self.max_step_us = 0.0
         self._y: np.ndarray | None = None
         self._y_wall = 0.0
@@ -280,8 +283,18 @@ class ControlLoop:
         self._jitter_last = us
         self._jitter_sum += us
         self._jitter_n += 1
+        self._jitter_hist[int(us) if us < JITTER_BINS_US else JITTER_BINS_US] += 1
         if us > self._jitter_max:
             self._jitter_max = us
+
+    def _jitter_percentile(self, q: float) -> float:
+        """The q-th percentile of the jitter so far, to the 1 us bin (upper edge), from the histogram."""
+        rank, seen = q / 100.0 * self._jitter_n, 0
+        for i, n in enumerate(self._jitter_hist):
+            seen += n
+            if n and seen >= rank:
+                return float(min(i + 1, self._jitter_max)) if i < JITTER_BINS_US else self._jitter_max
+        return 0.0
 
     def _record_step(self, t0_ns: int, t: float) -> None:
         self.steps += 1
@@ -333,7 +346,9 @@ class ControlLoop:
             "jitter_us": (None if self.cfg.timing.mode == "lockstep" else {
                 "last": round(self._jitter_last, 1),
                 "mean": round(self._jitter_sum / self._jitter_n, 1) if self._jitter_n else 0.0,
-                "max": round(self._jitter_max, 1)}),
+                "max": round(self._jitter_max, 1),
+                "p50": round(self._jitter_percentile(50), 1),
+                "p99": round(self._jitter_percentile(99), 1)}),
             "last_step_us": round(self.last_step_us, 1),
             "max_step_us": round(self.max_step_us, 1),
             "rejected": {"transport": dict(tc.rejected), "loop": dict(self.rejected), "core": dict(c.rejected)},

@@ -129,10 +129,10 @@ def build_graph(policy: nn.Module, features: FeatureSpec):
         act = g.op("MatMul", [head, g.const("head_w", p["head"])], "act_head")
     if p.get("linear") is not None:
         act = g.op("Add", [act, g.op("MatMul", [z, g.const("linear_w", p["linear"])], "act_linear")], "act_sum")
-    act = g.op("Mul", [act, g.const("out_scale", p["out_scale"])], "act_scaled")
-    if p.get("out_offset") is not None:
-        act = g.op("Add", [act, g.const("out_offset", p["out_offset"])], "act_offset")
-    g.op("Identity", [act], OUTPUT_NAME)
+    offset = p.get("out_offset")
+    act = g.op("Mul", [act, g.const("out_scale", p["out_scale"])], "act_scaled" if offset is not None else OUTPUT_NAME)
+    if offset is not None:
+        g.op("Add", [act, g.const("out_offset", offset)], OUTPUT_NAME)
     both = g.op("Concat", outs, "state_all", axis=2)
     kept = g.op("Slice", [both, g.const("sl_start", [0], np.int64), g.const("sl_end", [s - 1], np.int64),
                           g.const("sl_axis", [1], np.int64)], "state_kept")
