@@ -9,7 +9,8 @@ Reference: docs/deploy.md; commented examples: examples/deploy_siso_*.yaml.  In 
     bounds: {u_min, u_max, du_max} # optional, each only tighter than the manifest's
     setpoint: {min, max, max_rate, initial}
     fallback: {mode: hold|safe, safe_u, stale_timeout_s}
-    timing: {mode: periodic|lockstep, ts, time_scale, max_steps}
+    timing: {mode: periodic|lockstep, ts, time_scale, max_steps,
+             sched_fifo_priority, cpu_affinity, lock_memory}   # the last three: runtime/realtime.py
     initial_u: [...]               # the input applied when the controller starts
     status: {period_s}
 
@@ -95,6 +96,9 @@ class TimingConfig:
     ts: float                  # process seconds per sample; equals the manifest's and plant's
     time_scale: float = 1.0    # wall seconds per process second
     max_steps: int | None = None
+    sched_fifo_priority: int | None = None   # runtime/realtime.py: each applied where permitted
+    cpu_affinity: tuple[int, ...] | None = None
+    lock_memory: bool = False
 
 
 @dataclass(frozen=True)
@@ -322,7 +326,7 @@ def _fallback(top: Section, n_u: int, limits: Limits, ts: float) -> FallbackConf
 
 def _timing(top: Section, manifest: Manifest, plant: PlantSpec | None) -> TimingConfig:
     sec = top.section("timing", {})
-    sec.unknown_keys(("mode", "ts", "time_scale", "max_steps"))
+    sec.unknown_keys(("mode", "ts", "time_scale", "max_steps", "sched_fifo_priority", "cpu_affinity", "lock_memory"))
     mode = sec.get_str("mode", "periodic", choices=TIMING_MODES)
     ts = sec.get_float("ts", positive=True)
     if abs(ts - manifest.ts) > _TS_TOL * max(1.0, ts):
@@ -333,5 +337,18 @@ def _timing(top: Section, manifest: Manifest, plant: PlantSpec | None) -> Timing
     max_steps = sec.raw("max_steps", None)
     if max_steps is not None:
         max_steps = sec.get_int("max_steps", min=1)
-    return TimingConfig(mode, ts, time_scale, max_steps)
+    priority = None
+    if sec.has("sched_fifo_priority"):
+        priority = sec.get_int("sched_fifo_priority", min=1)
+        if priority > 99:
+            raise sec.error("sched_fifo_priority", priority, "a SCHED_FIFO priority from 1 to 99")
+    cpus = None
+    if sec.has("cpu_affinity"):
+        raw = sec.raw("cpu_affinity")
+        if (not isinstance(raw, list) or not raw
+                or not all(isinstance(c, int) and not isinstance(c, bool) and 0 <= c < 4096 for c in raw)):
+            raise sec.error("cpu_affinity", raw, "a non-empty list of CPU numbers (0, 1, ...)")
+        cpus = tuple(raw)
+    lock = sec.get_bool("lock_memory", False)
+    return TimingConfig(mode, ts, time_scale, max_steps, priority, cpus, lock)
 

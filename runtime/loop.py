@@ -54,7 +54,8 @@ the end; all plain JSON types):
     rejected {transport: {...}, loop: {...}, core: {...}}, limited {rate, bounds}, received, sent,
     link {lost, restarts, resent, send_errors} (or null), u, y, setpoint, setpoint_target, uptime_s,
     t (sample time of the last step), ts, limits {u_min, u_max, du_max, setpoint_min, setpoint_max,
-    setpoint_max_rate}
+    setpoint_max_rate}, realtime {timer_slack_ns, sched_fifo_priority, cpu_affinity, lock_memory,
+    gc_frozen}: what runtime/realtime.py applied at start (a value, or "refused: why")
 """
 
 from __future__ import annotations
@@ -66,6 +67,7 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from neuroctl.runtime import realtime
 from neuroctl.runtime.controller import ControllerCore
 from neuroctl.runtime.deploy import DeployConfig, SetpointLimits, make_transport
 from neuroctl.runtime.fallback import NO_MEASUREMENT, NO_SETPOINT, STALE
@@ -127,6 +129,7 @@ class ControlLoop:
         self.manage_transport = manage_transport
         self.on_status = on_status
         self._stop = threading.Event()
+        self.realtime: dict = {}
         self._reset_state()
 
     def _reset_state(self) -> None:
@@ -161,6 +164,9 @@ class ControlLoop:
         def stopping() -> bool:
             return self._stop.is_set() or (external is not None and external.is_set())
 
+        t = self.cfg.timing
+        # Before the clock starts: gc.collect() in a large process takes a while.
+        self.realtime = realtime.apply(t.sched_fifo_priority, t.cpu_affinity, t.lock_memory)
         self.core.reset(self.cfg.initial_u)
         self._reset_state()
         if self.manage_transport:
@@ -365,6 +371,7 @@ class ControlLoop:
             "t": self.t,
             "ts": self.cfg.timing.ts,
             "limits": self._limits_record(),
+            "realtime": dict(self.realtime),
         }
 
     def _limits_record(self) -> dict[str, list]:
