@@ -110,15 +110,21 @@ class SetpointFilter:
         self.target = values.astype(float, copy=True)
         if self.in_force is None:
             self.in_force = self.target.copy()
+        self._ramping = True
         return None
+
+    _ramping = True  # until advance() finds the set point in force at its target
 
     def advance(self) -> np.ndarray | None:
         """One step of the ramp; the set point in force for this sample."""
         if self.in_force is None:
             return None
-        if not np.array_equal(self.in_force, self.target):
-            step = np.clip(self.target - self.in_force, -self.max_step, self.max_step)
-            self.in_force = self.in_force + step
+        if self._ramping:  # the comparison costs more than the model of a small loop: only after news
+            if np.array_equal(self.in_force, self.target):
+                self._ramping = False
+            else:
+                step = np.clip(self.target - self.in_force, -self.max_step, self.max_step)
+                self.in_force = self.in_force + step
         return self.in_force
 
 
@@ -131,6 +137,7 @@ class ControlLoop:
         self._stop = threading.Event()
         self.realtime: dict = {}
         self._reset_state()
+        realtime.freeze_heap()  # the model and buffers are built: the collector need not walk them again
 
     def _reset_state(self) -> None:
         self.setpoint = SetpointFilter(self.cfg.setpoint, self.cfg.timing.ts)
@@ -165,7 +172,6 @@ class ControlLoop:
             return self._stop.is_set() or (external is not None and external.is_set())
 
         t = self.cfg.timing
-        # Before the clock starts: gc.collect() in a large process takes a while.
         self.realtime = realtime.apply(t.sched_fifo_priority, t.cpu_affinity, t.lock_memory)
         self.core.reset(self.cfg.initial_u)
         self._reset_state()

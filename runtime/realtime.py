@@ -10,8 +10,11 @@ applied (or why not) goes into the status record under ``realtime``, so an opera
 - ``timing.cpu_affinity``: pin the process to these CPUs (pair it with ``isolcpus=`` on the kernel
   command line, so nothing else runs there);
 - ``timing.lock_memory``: ``mlockall`` (current and future pages), so no page fault stalls a tick;
-- always: ``gc.collect()`` then ``gc.freeze()``, so the collector never walks the objects made at
-  start-up (model, session, buffers) and its young-generation passes stay short.
+- always, when the loop is built (``freeze_heap``; a full collection of a large process takes
+  a while, so not on the clock): ``gc.collect()`` then ``gc.freeze()``, so the collector never
+  walks the objects made at start-up (model, session, buffers) and its passes stay short.
+
+The thread settings are per thread on Linux: ``apply`` runs in the thread that runs the loop.
 """
 
 from __future__ import annotations
@@ -21,23 +24,31 @@ import gc
 import os
 import sys
 
-PR_SET_TIMERSLACK = 29
+PR_SET_TIMERSLACK, PR_GET_TIMERSLACK = 29, 30
 MCL_CURRENT, MCL_FUTURE = 1, 2
 
 
 def _libc():
+    if not sys.platform.startswith("linux"):
+        return None
     try:
         return ctypes.CDLL(None, use_errno=True)
     except OSError:
         return None
 
 
+_LIBC = _libc()  # at import, not on the loop's clock: dlopen in a large process takes tens of ms
+
+
 def apply(priority: int | None = None, cpus: tuple[int, ...] | None = None, lock_memory: bool = False) -> dict:
     """Apply what is asked where permitted; return {setting: value applied, or 'refused: why'}."""
     done: dict = {}
-    libc = _libc() if sys.platform.startswith("linux") else None
+    libc = _LIBC
     if libc is not None:
-        done["timer_slack_ns"] = 1 if libc.prctl(PR_SET_TIMERSLACK, 1, 0, 0, 0) == 0 else "refused"
+        # prctl takes unsigned longs: pass them as such, or the upper half of the register is garbage.
+        args = [ctypes.c_ulong(0)] * 4
+        ok = libc.prctl(ctypes.c_int(PR_SET_TIMERSLACK), ctypes.c_ulong(1), *args[1:]) == 0
+        done["timer_slack_ns"] = libc.prctl(ctypes.c_int(PR_GET_TIMERSLACK), *args) if ok else "refused"
     if cpus:
         try:
             os.sched_setaffinity(0, set(cpus))
@@ -56,7 +67,16 @@ def apply(priority: int | None = None, cpus: tuple[int, ...] | None = None, lock
         else:
             err = ctypes.get_errno() if libc is not None else 0
             done["lock_memory"] = f"refused: {os.strerror(err) if err else 'not supported here'}"
+    done["gc_frozen"] = _frozen  # not gc.get_freeze_count(): it walks the whole frozen list
+    return done
+
+
+_frozen = False
+
+
+def freeze_heap() -> None:
+    """Collect once, then move every object alive into the permanent generation."""
+    global _frozen
     gc.collect()
     gc.freeze()
-    done["gc_frozen"] = gc.get_freeze_count()
-    return done
+    _frozen = True
