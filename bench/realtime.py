@@ -41,10 +41,19 @@ def run(quick: bool, steps: int | None = None, realtime: dict | None = None) -> 
         load = list(os.getloadavg())
         status = build_loop(cfg).run(max_steps=steps)
     finally:
-        sim.terminate()
-        sim.wait(timeout=10)
+        _stop(sim)
     j = status["jitter_us"]
     return {"steps": status["steps"], "misses": status["deadline_misses"], "p50_jitter_us": j["p50"],
             "p99_jitter_us": j["p99"], "max_jitter_us": j["max"], "mean_jitter_us": j["mean"],
             "max_step_us": status["max_step_us"], "model_steps": status["model_steps"],
             "load_average_at_start": [round(v, 2) for v in load]}
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    """SIGTERM (the bridge ends its run and prints its record), SIGKILL if it takes too long."""
+    proc.terminate()
+    try:
+        proc.wait(timeout=10)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()

@@ -63,8 +63,9 @@ def zenoh_pingpong(n: int) -> dict:
                 sub.recv()
             wall = time.perf_counter() - t0
     finally:
-        child.terminate()
-        child.wait(timeout=10)
+        from neuroctl.bench.realtime import _stop
+
+        _stop(child)
     return {"round_trips_per_s": n / wall, "payload_bytes": len(payload)}
 
 
