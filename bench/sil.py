@@ -71,17 +71,10 @@ def zenoh_pingpong(n: int) -> dict:
 
 def can_pingpong(n: int) -> dict:
     import can
-    from neuroctl.runtime.transport.can_transport import CanTransport
+    from neuroctl.runtime.transport.can_transport import pack_sample
 
     channel = f"neuroctl-bench-{os.getpid()}"
-    probe = CanTransport("plant", 1, 1, interface="virtual", channel=channel + "-probe")
-    probe.open()  # only to build one real frame of the DBC layout
-    try:
-        layout = probe._layouts["y"]
-        data = layout.pack({"Count": 1, "Seq": 1, "Time": 1.0, **layout.zero_values, "Stream": 7, "CRC": 0,
-                            "Counter": 0})
-    finally:
-        probe.close()
+    data = pack_sample(0x101, 0, 1, 7, 1.0, [0.5])  # a real y frame of the protocol's layout
     a = can.Bus(interface="virtual", channel=channel, fd=True, receive_own_messages=False)
     b = can.Bus(interface="virtual", channel=channel, fd=True, receive_own_messages=False)
     msg = can.Message(arbitration_id=0x101, data=data, is_extended_id=False, is_fd=True, bitrate_switch=True)
