@@ -111,3 +111,40 @@ def test_stateful_export_refuses_the_shipped_lstmsnn(tmp_path, capsys):
     rc = cli(["train", "imitation", "--arch", "lstmsnn", "--plant", PLANT, "--data", "nothing.npz",
               "--out", str(tmp_path / "m.onnx"), "--stateful"])
     assert rc == 2 and "reruns its window every sample" in capsys.readouterr().err
+
+
+def test_every_branch_of_lstmsnn_inc_in_play(tmp_path):
+    """The one-epoch lstmsnn_inc may keep its combining layer at zero (the ridge start is its best
+    epoch), which would leave the LSTM out of the comparison: here every weight is non-zero."""
+    from neuroctl.runtime.features import FeatureSpec, windows_from_log
+    from neuroctl.trainer.export import ExportRecord, export_policy
+    from neuroctl.trainer.imitation import lstmsnn_inc
+    from neuroctl.trainer.imitation.stateful import export_stateful
+    from neuroctl.trainer.mpc import MPC
+
+    spec = load_plant_spec(PLANT)
+    torch.manual_seed(3)
+    policy = lstmsnn_inc.build(1, 1)
+    teacher = run_closed_loop(Plant(spec, seed=5, output_variance=0.01), MPC(spec).setup(), _schedule(600))
+    fs = FeatureSpec(lstmsnn_inc.SIGNALS, lstmsnn_inc.WINDOW, 1, 1, spec.ts)
+    windows = windows_from_log(fs, teacher.u, teacher.y, teacher.y_sp, teacher.u_rest)
+    du = np.diff(np.vstack([teacher.u_rest[None], teacher.u]), axis=0)
+    policy.fit_normalisation(windows, du)
+    policy.init_linear_path(windows, du)
+    with torch.no_grad():
+        policy.combine.weight.normal_(0, 3.0)
+    rec = ExportRecord(algorithm="test", command="test", seed=3, duration_s=0.0, arch="lstmsnn_inc")
+    common = dict(plant=spec, features=fs, action_kind="increment", record=rec, normalisation="test")
+    export_policy(policy, tmp_path / "w.onnx", **common)
+    export_stateful(policy, tmp_path / "s.onnx", windows=windows, **common)
+    sp = _schedule(800)
+    a, b = (run_closed_loop(Plant(spec, seed=1, output_variance=0.01), ControllerCore.from_manifest(p, spec), sp)
+            for p in (tmp_path / "w.onnx", tmp_path / "s.onnx"))
+    with torch.no_grad():  # the LSTM branch moves the output: its share of du is not negligible
+        x = torch.as_tensor(windows, dtype=torch.float32)
+        seq, now = policy.features(x)
+        h, _ = policy.lstm2(policy.lstm1(seq / policy.z_std)[0])
+        lstm_part = (h[:, -1] @ policy.combine.weight[:, :h.shape[-1]].T) * policy.a_std
+    assert float(lstm_part.abs().max()) > 0.05 * float(np.abs(du).max())
+    np.testing.assert_allclose(b.u, a.u, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(b.y, a.y, rtol=0, atol=1e-6)
