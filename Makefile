@@ -49,6 +49,7 @@ check-runtime-only: $(RUNTIME_VENV)/.installed
 	@echo "runtime-only environment: 'neuroctl run --help' works, torch/scipy/control absent, runtime tests pass"
 
 bench: $(DEV_VENV)/.installed
+	$(DEV_VENV)/bin/neuroctl bench
 	$(DEV_VENV)/bin/python bench/bench_controller_step.py
 	$(DEV_VENV)/bin/python bench/bench_mpc_data.py
 

@@ -125,11 +125,12 @@ def plot(res: dict, folder: Path) -> list[Path]:
               "lstmsnn_stateful": "LSTMSNN stateful (lstmsnn_inc)", "nn": "NN-only"}
     gen = [r for r in rows if r["plant"] == "paper_machine" or r["plant"].startswith("random_")]
     sizes = [int(r["size"].split("x")[0]) for r in gen]
+    colours = {"mpc": "C0", "lstmsnn": "C3", "lstmsnn_stateful": "C1", "nn": "C2"}  # the same in both panels
     for key, label in labels.items():
         if key in gen[0]["median_us"]:
-            ax.loglog(sizes, [r["median_us"][key] for r in gen], "o-", label=label)
+            ax.loglog(sizes, [r["median_us"][key] for r in gen], "o-", color=colours[key], label=label)
             if key != "mpc":
-                bx.semilogx(sizes, [r["ratio"][key] for r in gen], "o-", label=label)
+                bx.semilogx(sizes, [r["ratio"][key] for r in gen], "o-", color=colours[key], label=label)
     ax.set_xticks(sizes, [f"{n}x{n}" for n in sizes])
     bx.set_xticks(sizes, [f"{n}x{n}" for n in sizes])
     ax.minorticks_off()
@@ -138,8 +139,8 @@ def plot(res: dict, folder: Path) -> list[Path]:
     ax.set_ylabel("median time per controller step [us]")
     bx.set_xlabel("plant size")
     bx.set_ylabel("policy step / MPC step")
-    bx.axhline(0.5, color="grey", ls=":", lw=1)
-    bx.axhline(0.05, color="grey", ls="--", lw=1)
+    bx.axhline(0.5, color="grey", ls=":", lw=1, label="goal on 1x1 (0.5)")
+    bx.axhline(0.05, color="grey", ls="--", lw=1, label="goal on 8x8 (0.05)")
     la = res["load_average"].get("nn_mpc", {}).get("load_average", ["?"])[0]
     fig.suptitle(f"Per-step cost against plant size (one thread; load average {la} while measured)", fontsize=10)
     for a in (ax, bx):
