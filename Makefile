@@ -14,7 +14,7 @@ DEMO_VENV := .venv-demo
 RUNTIME_VENV := .venv-runtime
 PIP_FLAGS ?= --disable-pip-version-check -q
 
-.PHONY: demo test lint bench models-imitation models-ddpg models-metadata sign-models check-runtime-only clean
+.PHONY: demo test lint bench models-imitation models-ddpg models-metadata sign-models check-runtime-only check-wheel clean
 
 demo: $(DEMO_VENV)/.installed
 	@mkdir -p out
@@ -47,6 +47,11 @@ check-runtime-only: $(RUNTIME_VENV)/.installed
 			echo "$$m is importable in the runtime-only environment"; exit 1; fi; done
 	$(RUNTIME_VENV)/bin/python -m pytest -q -p no:cacheprovider $(RUNTIME_TESTS)
 	@echo "runtime-only environment: 'neuroctl run --help' works, torch/scipy/control absent, runtime tests pass"
+
+# The wheel as an edge user gets it: built, installed with [runtime] into a fresh venv outside the
+# checkout; 'neuroctl models' and 'neuroctl run --check' on every shipped example, without torch.
+check-wheel:
+	PYTHON=$(PYTHON) .ci/check_wheel
 
 bench: $(DEV_VENV)/.installed
 	$(DEV_VENV)/bin/neuroctl bench

@@ -16,6 +16,7 @@ from neuroctl.runtime.yamlconf import UserError
 # (subcommand, module) in the order --help lists them.
 COMMANDS = [
     ("plants", "neuroctl.cmd_plants"),
+    ("models", "neuroctl.cmd_models"),
     ("mpc-data", "neuroctl.cmd_mpc_data"),
     ("train", "neuroctl.cmd_train"),
     ("eval", "neuroctl.cmd_eval"),
@@ -34,6 +35,7 @@ COMMANDS = [
 EPILOG = """\
 typical workflow:
   neuroctl plants                                      what plants exist
+  neuroctl models                                      the shipped models and deploy examples
   neuroctl mpc-data --plant paper_machine --profile jump --samples 100000 --out data/pm_jump.npz
   neuroctl train imitation --arch lstmsnn --plant paper_machine --data data/pm_*.npz \\
       --out exported_models/paper_machine_lstmsnn.onnx
@@ -66,6 +68,17 @@ def add_command_parsers(sub, entries: list[tuple[str, str]], module_attr: str) -
         p.set_defaults(**{module_attr: module})
 
 
+def version() -> str:
+    """The installed distribution's version (a source tree that was never installed says so)."""
+    from importlib.metadata import PackageNotFoundError
+    from importlib.metadata import version as dist_version
+
+    try:
+        return dist_version("neuroctl")
+    except PackageNotFoundError:
+        return "0+source (not installed)"
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="neuroctl",
@@ -73,6 +86,7 @@ def build_parser() -> argparse.ArgumentParser:
         epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
+    parser.add_argument("--version", action="version", version=f"neuroctl {version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     add_command_parsers(sub, COMMANDS, "_module")
     return parser

@@ -15,8 +15,8 @@ at --y0 for --steps samples, and report per run (one value per output where it s
   bound_violations  samples whose input left its bounds or moved faster than the rate limit
 
 The controller is either the MPC teacher (--model mpc) or an exported model (--model
-PATH.onnx, with PATH.manifest.json beside it), run through the runtime's controller core
-exactly as on the edge: same features, same bounds and rate limits, same fallback.
+PATH.onnx, with PATH.manifest.json beside it, or a shipped model's name such as siso_ddpg), run
+through the runtime's controller core exactly as on the edge: same features, same bounds and rate limits, same fallback.
 
 Mismatch and noise: --gain-scale multiplies the plant's gain (the controller is not told), and
 --output-noise / --input-noise add Gaussian noise of that variance (seeded by --seed).
@@ -41,8 +41,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     from neuroctl.plant_args import add_plant_argument, add_plant_variation_arguments
 
     add_plant_argument(p)
-    p.add_argument("--model", required=True, metavar="{mpc|PATH.onnx}",
-                   help="'mpc' for the MPC teacher, or an exported ONNX model with its manifest beside it")
+    p.add_argument("--model", required=True, metavar="{mpc|NAME|PATH.onnx}",
+                   help="'mpc' for the MPC teacher, a shipped model's name (neuroctl models), or an exported "
+                        "ONNX model with its manifest beside it")
     p.add_argument("--setpoint", required=True, nargs="+", metavar="SP",
                    help="one or more constant set points, one run each; MIMO: comma tuple, e.g. 2.5,2")
     p.add_argument("--steps", type=int, default=1000, help="samples per run (default 1000)")

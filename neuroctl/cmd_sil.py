@@ -56,7 +56,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     from neuroctl.plant_args import add_plant_argument, add_plant_variation_arguments
 
     add_plant_argument(p)
-    p.add_argument("--model", required=True, metavar="PATH.onnx", help="exported model, its manifest beside it")
+    p.add_argument("--model", required=True, metavar="{NAME|PATH.onnx}",
+                   help="a shipped model's name (neuroctl models) or an exported model, its manifest beside it")
     p.add_argument("--transport", required=True, choices=("zenoh", "can"), help="how the runtime and plant talk")
     p.add_argument("--setpoint", required=True, nargs="+", metavar="SP",
                    help="one or more constant set points, one run each; MIMO: comma tuple, e.g. 2.5,2")
@@ -80,13 +81,14 @@ def main(args: argparse.Namespace) -> int:
     from neuroctl.sim_bridge.closed_loop import format_table, plot_trajectories
     from neuroctl.sim_bridge.faults import parse_faults
     from neuroctl.sim_bridge.sil import LinkOptions, run_sil
+    from neuroctl.trainer.controllers import model_path
 
     if args.steps < 1:
         raise UserError(f"--steps must be at least 1, got {args.steps}")
     opts = plant_options(args)
     spec, y0, gain = opts.spec, opts.y0, opts.gain
     setpoints = setpoints_from_args(args.setpoint, spec)
-    model = Path(args.model)
+    model = model_path(args.model)
     if model.suffix != ".onnx" or not model.is_file():
         raise UserError(f"--model {args.model!r}: expected an existing .onnx file with its manifest beside it")
 

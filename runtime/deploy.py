@@ -43,6 +43,7 @@ from neuroctl.runtime.manifest import (
     open_verified_session,
     read_model_bytes,
 )
+from neuroctl.runtime.shipped import is_model_name, shipped_model_names, shipped_model_path
 from neuroctl.runtime.yamlconf import _MISSING, Section, load_yaml
 
 if TYPE_CHECKING:
@@ -162,7 +163,13 @@ def parse_deploy(data: dict, path: str | Path, *, verify_model: bool = True,
     top.unknown_keys(TOP_KEYS)
 
     model_value = top.get_str("model")
-    model_path = _relative(base, model_value)
+    if is_model_name(model_value):  # a shipped model, by name (neuroctl models)
+        model_path = shipped_model_path(model_value)
+        if model_path is None:
+            raise top.error("model", model_value, "a path to an .onnx file, or the name of a shipped model ("
+                            + (", ".join(shipped_model_names()) or "none in this build") + ")")
+    else:
+        model_path = _relative(base, model_value)
     if not model_path.is_file():
         raise top.error("model", model_value, f"an existing .onnx file (looked for {model_path})")
     if not manifest_path_for(model_path).is_file():

@@ -1,0 +1,1 @@
+"""Example deploy files, installed as package data; ``neuroctl models`` lists them."""
