@@ -16,7 +16,10 @@ The task is Part 2 of docs/ddpg.md (after [AdCONIP 2017] Algorithm 1):
   initial output (the plant at rest there) per episode.
 
 ``TrackingVecEnv`` steps ``n_envs`` copies with one ``Plant(batch=n_envs)`` (no per-copy Python
-objects); ``TrackingEnv`` is the one-copy ``gymnasium.Env`` that SB3 and the env checker see;
+objects); ``TrackingEnv`` is the one-copy ``gymnasium.Env`` that SB3 and the env checker see,
+registered as ``gymnasium.make("neuroctl/Tracking-v0", plant="siso")`` when this module is
+imported (``import neuroctl.trainer`` does it); ``trainer/sb3_vec_env.py`` wraps the batch as an
+SB3 ``VecEnv``;
 ``closed_loop_batch`` runs a policy from rest over many set points at once, the way
 ``neuroctl eval`` runs one (used for the periodic greedy evaluation during training).
 """
@@ -262,19 +265,71 @@ class TrackingVecEnv:
         return self.hist.flat(), reward, terminated, truncated
 
 
+def output_bounds(plant: Plant, margin: float = 0.1, horizon: int = 100_000) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds no output of the (stable) plant leaves while its inputs stay inside their bounds.
+
+    y[k] = sum_j h[j] u[k-j] with h the impulse response: each output's extremes are the sums of
+    h's entries times the input bound that extremises them.  The sum runs until the response has
+    decayed; then ``margin`` x the interval (and 6 sigma of the output noise) are added on each side
+    for measurement noise and gain mismatch.  An unstable or undecayed plant falls back to the
+    output range widened by the same rule.
+    """
+    a, b, c = plant.A, plant.B * plant.gain, plant.C
+    lo = np.zeros(plant.n_y)
+    hi = np.zeros(plant.n_y)
+    x = b.copy()  # A^j B
+    for _ in range(horizon):
+        h = c @ x  # (n_y, n_u)
+        lo += np.minimum(h * plant.u_min, h * plant.u_max).sum(axis=1)
+        hi += np.maximum(h * plant.u_min, h * plant.u_max).sum(axis=1)
+        x = a @ x
+        if np.abs(x).max() < 1e-12:
+            break
+    else:
+        lo, hi = np.asarray(plant.spec.y_min, float), np.asarray(plant.spec.y_max, float)
+    lo = np.minimum(lo, plant.spec.y_min)
+    hi = np.maximum(hi, plant.spec.y_max)
+    pad = margin * (hi - lo) + 6.0 * plant.output_std
+    return lo - pad, hi + pad
+
+
+def observation_bounds(vec: TrackingVecEnv) -> tuple[np.ndarray, np.ndarray]:
+    """Finite per-entry bounds of the flattened window, derived from the plant's bounds and ranges.
+
+    y from ``output_bounds`` (widened by the largest training noise), y_sp from the output range,
+    u_prev from the input bounds (the limit rule keeps it there), e = y_sp - y from both, e_int
+    from its clip.
+    """
+    y_lo, y_hi = output_bounds(vec.plant)
+    noise = 6.0 * np.sqrt(vec.task.output_variance_max)
+    y_lo, y_hi = y_lo - noise, y_hi + noise
+    sp_lo, sp_hi = np.asarray(vec.spec.y_min, float), np.asarray(vec.spec.y_max, float)
+    lim = np.full(vec.n_y, float(vec.features.e_int_limit or 0.0))
+    parts = {"y": (y_lo, y_hi), "y_sp": (sp_lo, sp_hi), "u_prev": (vec.u_min, vec.u_max),
+             "e": (sp_lo - y_hi, sp_hi - y_lo), "e_int": (-lim, lim)}
+    lo = np.concatenate([parts[sig][0] for sig in vec.features.signals])
+    hi = np.concatenate([parts[sig][1] for sig in vec.features.signals])
+    return np.tile(lo, vec.features.window), np.tile(hi, vec.features.window)
+
+
 class TrackingEnv(gym.Env):
-    """One tracking episode at a time, as a ``gymnasium.Env`` (float32 observation and action)."""
+    """One tracking episode at a time, as a ``gymnasium.Env`` (float32 observation and action).
+
+    The observation box is finite (``observation_bounds``).  With ``normalized_actions`` the
+    action is in [-1, 1] per input, mapped affinely onto the action box (what SB3 recommends);
+    without, it is in engineering units (u, or Δu for increments).
+    """
 
     metadata = {"render_modes": []}
 
     def __init__(self, plant: PlantSpec | str, features: FeatureSpec, task: TaskConfig, *, seed: int = 0,
-                 setpoints: np.ndarray | None = None, output_variance=None, input_variance=None) -> None:
+                 setpoints: np.ndarray | None = None, output_variance=None, input_variance=None,
+                 normalized_actions: bool = False) -> None:
         super().__init__()
         self.vec = TrackingVecEnv(plant, features, task, n_envs=1, seed=seed, setpoints=setpoints,
                                   output_variance=output_variance, input_variance=input_variance)
-        self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(self.vec.obs_dim,), dtype=np.float32)
-        self.action_space = gym.spaces.Box(self.vec.act_low.astype(np.float32), self.vec.act_high.astype(np.float32),
-                                           dtype=np.float32)
+        self.observation_space, self.action_space = spaces_for(self.vec, normalized_actions)
+        self.normalized_actions = normalized_actions
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -285,12 +340,49 @@ class TrackingEnv(gym.Env):
         return obs[0].astype(np.float32), self._info()
 
     def step(self, action):
-        obs, r, term, trunc = self.vec.step(np.asarray(action, float))
+        a = np.asarray(action, float)
+        if self.normalized_actions:
+            a = unnormalize_action(self.vec, a)
+        obs, r, term, trunc = self.vec.step(a)
         return obs[0].astype(np.float32), float(r[0]), bool(term[0]), bool(trunc[0]), self._info()
 
     def _info(self) -> dict:
         v = self.vec
         return {"y": v.y[0].copy(), "y_sp": v.y_sp[0].copy(), "u": v.u_prev[0].copy(), "t": int(v.t[0])}
+
+
+def spaces_for(vec: TrackingVecEnv, normalized_actions: bool) -> tuple[gym.spaces.Box, gym.spaces.Box]:
+    """The observation and action spaces of one copy of ``vec``."""
+    lo, hi = observation_bounds(vec)
+    obs = gym.spaces.Box(lo.astype(np.float32), hi.astype(np.float32), dtype=np.float32)
+    if normalized_actions:
+        act = gym.spaces.Box(-1.0, 1.0, shape=(vec.n_u,), dtype=np.float32)
+    else:
+        act = gym.spaces.Box(vec.act_low.astype(np.float32), vec.act_high.astype(np.float32), dtype=np.float32)
+    return obs, act
+
+
+def unnormalize_action(vec: TrackingVecEnv, a: np.ndarray) -> np.ndarray:
+    """[-1, 1] -> the action box (values outside are clipped, as SB3's own unscaling would be)."""
+    a = np.clip(a, -1.0, 1.0)
+    return vec.act_low + 0.5 * (a + 1.0) * (vec.act_high - vec.act_low)
+
+
+def make_tracking_env(plant: PlantSpec | str = "siso", *, signals: tuple[str, ...] = ("y", "e"), window: int = 1,
+                      e_int_limit: float | None = None, seed: int = 0, normalized_actions: bool = True,
+                      output_variance=None, input_variance=None, **task: object) -> TrackingEnv:
+    """The entry point of ``gymnasium.make("neuroctl/Tracking-v0", plant=...)``.
+
+    ``signals``/``window`` choose the observation (runtime/features.py), any ``TaskConfig`` field
+    may be given by keyword (``action_kind="increment"``, ``eps=0.05`` ...).  Actions are
+    normalised to [-1, 1] by default.
+    """
+    spec = load_plant_spec(plant) if isinstance(plant, str) else plant
+    if "e_int" in signals and e_int_limit is None:
+        e_int_limit = float(np.max(np.asarray(spec.y_max) - np.asarray(spec.y_min))) * 10.0 * spec.ts
+    features = FeatureSpec(tuple(signals), window, spec.n_u, spec.n_y, spec.ts, e_int_limit)
+    return TrackingEnv(spec, features, TaskConfig(**task), seed=seed, normalized_actions=normalized_actions,
+                       output_variance=output_variance, input_variance=input_variance)
 
 
 Policy = Callable[[np.ndarray], np.ndarray]  # (B, window, width) float32 -> (B, n_u) raw actions
