@@ -84,8 +84,9 @@ def main(args: argparse.Namespace) -> int:
     if args.plot:
         labels = ["SP " + ",".join(f"{v:g}" for v in sp) for sp in setpoints]
         title = f"{spec.name} / {args.model}" + (f" / gain x{args.gain_scale}" if args.gain_scale else "")
-        plot_trajectories(trajs, labels, args.plot, title=title, ts=spec.ts, output_names=list(spec.outputs),
-                          input_names=list(spec.inputs))
+        limits = getattr(controller, "limits", None)  # the runtime core's; the MPC keeps the plant's
+        plot_trajectories(trajs, labels, args.plot, title=title, spec=spec,
+                          limits=None if limits is None else (limits.u_min, limits.u_max, limits.du_max))
     if args.json:
         print(json.dumps(rep))
     else:

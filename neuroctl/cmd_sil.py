@@ -105,8 +105,11 @@ def main(args: argparse.Namespace) -> int:
     rep, trajs = result.report, result.trajectories
     if args.plot:
         labels = ["SP " + ",".join(f"{v:g}" for v in sp) for sp in setpoints]
+        from neuroctl.runtime.manifest import load_manifest
+
+        m = load_manifest(model)
         plot_trajectories(trajs, labels, args.plot, title=f"SIL {spec.name} / {args.model} / {args.transport}",
-                          ts=spec.ts, output_names=list(spec.outputs), input_names=list(spec.inputs))
+                          spec=spec, limits=(m.u_min, m.u_max, m.du_max))
     if args.json:
         print(json.dumps(rep))
     else:

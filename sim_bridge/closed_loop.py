@@ -104,34 +104,8 @@ def format_table(rep: dict) -> str:
     return "\n".join(lines)
 
 
-def plot_trajectories(trajs: list[Trajectory], labels: list[str], path: str, title: str = "",
-                      ts: float = 1.0, output_names=None, input_names=None) -> None:
-    """Output with set point (top) and input (bottom) against time, like the thesis figures."""
-    import matplotlib
+def plot_trajectories(*args, **kwargs) -> None:
+    """The closed-loop figure; see ``sim_bridge.plots.plot_trajectories`` (matplotlib loads only here)."""
+    from neuroctl.sim_bridge.plots import plot_trajectories as plot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    n_y, n_u = trajs[0].y.shape[1], trajs[0].u.shape[1]
-    fig, axes = plt.subplots(n_y + n_u, 1, figsize=(8, 2.4 * (n_y + n_u)), sharex=True)
-    axes = np.atleast_1d(axes)
-    for traj, label in zip(trajs, labels):
-        t = np.arange(traj.y.shape[0]) * ts
-        for i in range(n_y):
-            (line,) = axes[i].plot(t, traj.y[:, i], lw=1.2, label=label)
-            axes[i].plot(t, traj.y_sp[:, i], "--", lw=0.9, color=line.get_color())
-        for j in range(n_u):
-            axes[n_y + j].step(t, traj.u[:, j], where="post", lw=1.0, label=label)
-    for i in range(n_y):
-        axes[i].set_ylabel(output_names[i] if output_names else f"y{i + 1}")
-        axes[i].grid(alpha=0.3)
-    for j in range(n_u):
-        axes[n_y + j].set_ylabel(input_names[j] if input_names else f"u{j + 1}")
-        axes[n_y + j].grid(alpha=0.3)
-    axes[0].legend(loc="best", fontsize=8, title="solid: output, dashed: set point", title_fontsize=7)
-    axes[-1].set_xlabel("time [s]")
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    plot(*args, **kwargs)
