@@ -48,7 +48,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="one or more constant set points, one run each; MIMO: comma tuple, e.g. 2.5,2")
     p.add_argument("--steps", type=int, default=1000, help="samples per run (default 1000)")
     add_plant_variation_arguments(p)
-    p.add_argument("--plot", metavar="FILE.png", default=None, help="draw every run's output and input")
+    p.add_argument("--plot", metavar="FILE.png", default=None,
+                   help="draw every run: outputs with set points (dashed), inputs as applied (zero-order hold) "
+                        "with their bounds, moves Δu with the rate limit, and a zoom on the opening transient")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
 
 

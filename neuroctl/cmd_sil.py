@@ -67,7 +67,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="inject faults on the link, e.g. drop=0.2,delay=2,stall=20@100 (see above); seeded by --seed")
     p.add_argument("--link-key", default=None, metavar="FILE",
                    help="authenticate every frame with this link key (32 bytes, 'neuroctl keygen --link FILE')")
-    p.add_argument("--plot", metavar="FILE.png", default=None, help="draw every run's output and input")
+    p.add_argument("--plot", metavar="FILE.png", default=None,
+                   help="draw every run as 'eval --plot' does (outputs, inputs with bounds, Δu, transient zoom)")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
 
 

@@ -27,6 +27,7 @@ TOP_KEYS = (
     "name", "description", "ts", "inputs", "outputs", "model", "input_bounds", "output_range",
     "noise", "gain_scale", "y0", "units",
 )
+TIME_UNITS = ("s", "min", "h")
 
 
 @dataclass(frozen=True)
@@ -65,6 +66,8 @@ class PlantSpec:
     # Engineering units per signal, for labels only ("" where the description gives none).
     input_units: tuple[str, ...] = ()
     output_units: tuple[str, ...] = ()
+    # What ts, the model's time constants and the runtime's process time are counted in.
+    time_unit: str = "s"
 
     @property
     def n_u(self) -> int:
@@ -160,16 +163,17 @@ def parse_plant_spec(data: dict[str, Any], file: str | Path) -> PlantSpec:
         raise top.error("gain_scale", gain.tolist(), "positive gain factors")
     y0 = np.array(top.get_vector("y0", n_y, 0.0))
     units = top.section("units", {})
-    units.unknown_keys(("inputs", "outputs"))
+    units.unknown_keys(("inputs", "outputs", "time"))
     input_units = _units(units, "inputs", n_u)
     output_units = _units(units, "outputs", n_y)
+    time_unit = units.get_str("time", "s", choices=TIME_UNITS)
 
     return PlantSpec(
         name=name, description=top.get_str("description", ""), ts=ts, inputs=inputs,
         outputs=outputs, model_type=model_type, elements=elements, matrices=matrices,
         continuous=continuous, u_min=u_min, u_max=u_max, du_max=du_max, y_min=y_min, y_max=y_max,
         output_variance=out_var, input_variance=in_var, gain_scale=gain, y0=y0, source=str(file),
-        input_units=input_units, output_units=output_units,
+        input_units=input_units, output_units=output_units, time_unit=time_unit,
     )
 
 

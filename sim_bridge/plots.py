@@ -23,7 +23,7 @@ if TYPE_CHECKING:
 PLANT_COLOUR, CONTROLLER_COLOUR = "0.45", "tab:red"
 
 
-def transient_samples(trajs: list[Trajectory], fraction: float = 0.5, factor: float = 8.0, floor: int = 10) -> int:
+def transient_samples(trajs: list[Trajectory], fraction: float = 0.5, factor: float = 5.0, floor: int = 10) -> int:
     """Samples worth a zoom: ``factor`` x the latest first arrival at ``fraction`` of the step, or 0 for none.
 
     Clamped to [``floor``, a quarter of the run]; 0 (no zoom) for runs of 40 samples or fewer.
@@ -39,7 +39,16 @@ def transient_samples(trajs: list[Trajectory], fraction: float = 0.5, factor: fl
         for i in np.flatnonzero(big.any(axis=0)):
             hits = np.flatnonzero(reached[:, i] & big[:, i])
             rise = max(rise, int(hits[0]) if hits.size else steps)
-    return int(min(max(floor, np.ceil(factor * rise)), steps // 4))
+    return _nice(min(max(floor, np.ceil(factor * rise)), steps // 4))
+
+
+def _nice(n: float) -> int:
+    """The smallest of 1, 2, 2.5, 5 x 10^k samples that is >= n (a zoom of 48 reads as 50)."""
+    scale = 10 ** np.floor(np.log10(max(n, 1)))
+    for m in (1, 2, 2.5, 5, 10):
+        if m * scale >= n:
+            return int(np.ceil(m * scale))
+    return int(n)
 
 
 def _label(name: str, unit: str) -> str:
@@ -100,12 +109,12 @@ def plot_trajectories(trajs: list[Trajectory], labels: list[str], path: str, tit
     handles, names = handles + extra, names + [h.get_label() for h in extra]
     height = fig.get_figheight()
     fig.legend(handles, names, loc="upper center", ncol=min(len(names), 6), fontsize=8, frameon=False,
-               bbox_to_anchor=(0.5, 1.0 - 0.3 / height))
+               bbox_to_anchor=(0.5, 1.0 - 0.36 / height))
     if title:
         fig.suptitle(title, y=1.0 - 0.05 / height, fontsize=11, va="top")
     fig.text(0.01, 0.005, "solid: output; dashed: its set point; inputs as applied (zero-order hold)",
              fontsize=7, color="0.35")
-    fig.tight_layout(rect=(0, 0.2 / height, 1, 1.0 - 0.55 / height), h_pad=0.4)
+    fig.tight_layout(rect=(0, 0.2 / height, 1, 1.0 - 0.5 / height), h_pad=0.4)
     fig.savefig(path, dpi=110)
     plt.close(fig)
 

@@ -84,3 +84,17 @@ def test_cli_prints_one_line_and_exits_2(tmp_path):
     lines = out.stderr.strip().splitlines()
     assert len(lines) == 1, out.stderr
     assert str(path) in lines[0] and "model.type" in lines[0] and "zpk" in lines[0]
+
+
+def test_units_are_optional_and_checked(tmp_path):
+    assert load_plant_spec("distillation").time_unit == "min"
+    spec = load_plant_spec("siso")
+    assert len(spec.input_units) == spec.n_u and spec.time_unit == "s"
+    text = (Path(__file__).parents[1] / "runtime/plants/siso.yaml").read_text()
+    bad = tmp_path / "p.yaml"
+    bad.write_text(text + "\nunits:\n  time: fortnight\n")
+    with pytest.raises(ConfigError, match=r"units.time.*fortnight.*s, min, h"):
+        load_plant_spec(bad)
+    bad.write_text(text + "\nunits:\n  outputs: [a, b]\n")
+    with pytest.raises(ConfigError, match=r"units.outputs.*1 unit strings"):
+        load_plant_spec(bad)

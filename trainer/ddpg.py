@@ -844,12 +844,23 @@ def plot_learning_curve(result: TrainResult, path: str | Path, title: str = "") 
     axes[0].set_ylabel("total reward per episode")
     axes[0].grid(alpha=0.3)
     axes[0].legend(fontsize=8)
-    if result.evals:
-        st = [e["step"] for e in result.evals]
-        axes[1].semilogy(st, [max(e["worst_oe"], 1e-6) for e in result.evals], ".-", lw=0.8)
-        axes[1].axhline(result.config.oe_target, color="k", ls="--", lw=0.8, label=f"OE {result.config.oe_target}")
+    # The evaluations, the final one after the loop included, and the one whose actor was exported.
+    evals = list(result.evals)
+    if result.final and all(e is not result.final and e.get("step") != result.final.get("step") for e in evals):
+        evals.append(result.final)
+    if evals:
+        st = [e["step"] for e in evals]
+        axes[1].semilogy(st, [max(e["worst_oe"], 1e-6) for e in evals], ".-", lw=0.8, label="evaluation")
+        fin = result.final
+        axes[1].semilogy([fin["step"]], [max(fin["worst_oe"], 1e-6)], "s", ms=7, mfc="none", color="tab:purple",
+                         label=f"final, step {fin['step']}: {fin['worst_oe']:.3g}")
+        best = result.best
+        axes[1].semilogy([best["step"]], [max(best["worst_oe"], 1e-6)], "*", ms=11, color="tab:green",
+                         label=f"exported (best), step {best['step']}: {best['worst_oe']:.3g}")
+        axes[1].axhline(result.config.oe_target, color="k", ls="--", lw=0.8,
+                        label=f"target OE {result.config.oe_target}")
         axes[1].set_xlabel("environment step")
-        axes[1].set_ylabel("greedy target actor: worst OE")
+        axes[1].set_ylabel("greedy target actor:\nworst OE over the set points")
         axes[1].grid(alpha=0.3, which="both")
         axes[1].legend(fontsize=8)
     if title:

@@ -8,6 +8,10 @@ description: 2x2 high-purity distillation column (Skogestad 1988), ill-condition
 ts: 1.0
 inputs: [reflux, boilup]
 outputs: [y_top, x_bottom]
+# Time in minutes (the source's tau = 75 min), so ts = 1 is one minute.  Inputs and outputs are
+# scaled deviation variables here, without a unit of their own.
+units:
+  time: min
 model:
   type: continuous_tf
   # num[i][j], den[i][j]: element from input j to output i, descending powers of s.

@@ -6,6 +6,9 @@ description: Paper machine, steam flow to sheet moisture (ADCHEM 2018, 4-step de
 ts: 1.0
 inputs: [steam_flow]
 outputs: [moisture]
+# One sample per second; steam flow and moisture are deviation variables without published units.
+units:
+  time: s
 model:
   type: discrete_tf
   # python-control convention: polynomials in descending powers of z.  0.05/(z - 0.6) has one

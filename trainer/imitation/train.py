@@ -276,18 +276,24 @@ LOSS_TEXT = {"none": "MSE on normalised actions",
              "action2": "weighted MSE on normalised actions, weight 1 + (a / rms(a))^2"}
 
 
+def _wrap(text: str, width: int) -> str:
+    import textwrap
+
+    return "\n".join(textwrap.wrap(text, width))
+
+
 def plot_losses(history: dict, path: Path, title: str, ylabel: str) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(6, 3.6))
+    fig, ax = plt.subplots(figsize=(7, 4.2))
     ax.semilogy(history["epoch"], history["train"], "o-", ms=3,
                 label="training (epoch 0: at the start; then mean over the epoch)")
     ax.semilogy(history["epoch"], history["val"], "s-", ms=3, label="validation (end of epoch)")
     ax.set_xlabel("epoch (0: before training)")
-    ax.set_ylabel(ylabel, fontsize=8)
+    ax.set_ylabel(_wrap(ylabel, 40), fontsize=8)
     ax.set_title(title, fontsize=10)
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
