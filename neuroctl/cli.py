@@ -9,8 +9,10 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import re
 import sys
 
+from neuroctl.console import add_quiet_argument
 from neuroctl.runtime.yamlconf import UserError
 
 # (subcommand, module) in the order --help lists them.
@@ -65,6 +67,8 @@ def add_command_parsers(sub, entries: list[tuple[str, str]], module_attr: str) -
             formatter_class=argparse.RawDescriptionHelpFormatter,
         )
         module.add_arguments(p)
+        if not hasattr(module, "ALGORITHMS"):  # a dispatcher's sub-commands carry their own
+            add_quiet_argument(p)
         p.set_defaults(**{module_attr: module})
 
 
@@ -79,8 +83,22 @@ def version() -> str:
         return "0+source (not installed)"
 
 
+class Parser(argparse.ArgumentParser):
+    """argparse, except that a number or a comma tuple of numbers starting with '-' is a value.
+
+    argparse takes ``-1.5`` for a value but ``-1.5,0.5`` for an unknown option, so a MIMO set
+    point below zero could not be given (``--setpoint 2,-1 -1.5,0.5``).  Sub-parsers inherit it.
+    """
+
+    _NUMBERS = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?(,[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?)*$")
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = self._NUMBERS
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="neuroctl",
         description="Learned process controllers: train on a workstation, deploy an ONNX model to the edge.",
         epilog=EPILOG,

@@ -57,6 +57,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def main(args: argparse.Namespace) -> int:
     import json
 
+    from neuroctl.console import say
     from neuroctl.plant_args import plant_options, setpoints_from_args
     from neuroctl.runtime.yamlconf import UserError
     from neuroctl.sim_bridge.closed_loop import (
@@ -95,6 +96,6 @@ def main(args: argparse.Namespace) -> int:
         from neuroctl.sim_bridge.closed_loop import format_table
 
         print(format_table(rep))
-        if args.plot:
-            print(f"plot: {args.plot}")
+    if args.plot:
+        say(args, f"plot: {args.plot}")
     return 0

@@ -50,13 +50,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--control-horizon", type=int, default=None, help="control horizon M (default 10)")
     g.add_argument("--w-y", type=float, default=None, help="weight on squared tracking error (default 1)")
     g.add_argument("--w-du", type=float, default=None, help="weight on squared input moves (default 0.1)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
 def main(args: argparse.Namespace) -> int:
-    import sys
     import time
 
+    from neuroctl.console import progress, say
     from neuroctl.runtime.yamlconf import UserError
     from neuroctl.trainer.mpc import MPCSettings
     from neuroctl.trainer.mpc_data import DEFAULT_OUTPUT_VARIANCE, generate, save_dataset
@@ -69,11 +68,11 @@ def main(args: argparse.Namespace) -> int:
         raise UserError(str(exc)) from None
     noise = DEFAULT_OUTPUT_VARIANCE if args.output_noise is None else args.output_noise
     t0 = time.perf_counter()
-    data = generate(args.plant, args.profile, args.samples, args.seed, noise, settings, progress=not args.quiet)
+    data = generate(args.plant, args.profile, args.samples, args.seed, noise, settings, progress=progress(args))
     elapsed = time.perf_counter() - t0
     path = save_dataset(args.out, data)
     solver = data.meta["solver"]
-    print(f"wrote {path}: {data.samples} samples of {data.meta['plant']} ({args.profile}, seed {args.seed}) "
-          f"in {elapsed:.2f} s ({elapsed / data.samples * 1e6:.1f} us/sample); "
-          f"QP failures {solver['failed']}, inaccurate {solver['inaccurate']}", file=sys.stderr)
+    say(args, f"wrote {path}: {data.samples} samples of {data.meta['plant']} ({args.profile}, seed {args.seed}) "
+              f"in {elapsed:.2f} s ({elapsed / data.samples * 1e6:.1f} us/sample); "
+              f"QP failures {solver['failed']}, inaccurate {solver['inaccurate']}")
     return 0

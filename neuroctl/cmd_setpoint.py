@@ -30,7 +30,7 @@ examples:
   neuroctl setpoint --prefix neuroctl/siso --status 5
   neuroctl setpoint --prefix plant/line1 --mode client --connect tcp/192.168.1.10:7447 2.5,2
   neuroctl setpoint --transport can --can-channel can0 --node-id 1 4.5
-  neuroctl setpoint -- -1.5                                  # a negative value after '--'
+  neuroctl setpoint -1.5,0.5                                 # values of any sign
 """
 
 
@@ -51,6 +51,7 @@ def main(args: argparse.Namespace) -> int:
     import json
     import sys
 
+    from neuroctl.console import say
     from neuroctl.operator import NoController, SetpointSender, check_setpoint, parse_values
     from neuroctl.runtime.yamlconf import UserError
 
@@ -80,7 +81,7 @@ def main(args: argparse.Namespace) -> int:
         except NoController as exc:
             print(f"neuroctl setpoint: {exc}", file=sys.stderr)
             return 1
-        print(f"sent set point {values} on {where}", file=sys.stderr)
+        say(args, f"sent set point {values} on {where}")
         if args.status:
             record = transport.recv_status(args.timeout)
             if record is None:

@@ -37,6 +37,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
+    from neuroctl.console import say
     from neuroctl.runtime.manifest import load_manifest, verify_model_file
     from neuroctl.runtime.trust import load_public_key, sign_model, verify_model
 
@@ -49,5 +50,5 @@ def main(args: argparse.Namespace) -> int:
         return 0
     for model in args.models:
         out = sign_model(model, args.key, signer=args.signer)
-        print(f"signed  {model}  ->  {out}")
+        say(args, f"signed  {model}  ->  {out}")  # a file written: a message, like every "wrote"
     return 0

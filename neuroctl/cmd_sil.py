@@ -77,6 +77,7 @@ def main(args: argparse.Namespace) -> int:
     import signal
     from pathlib import Path
 
+    from neuroctl.console import say
     from neuroctl.plant_args import plant_options, setpoints_from_args
     from neuroctl.runtime.yamlconf import UserError
     from neuroctl.sim_bridge.closed_loop import format_table, plot_trajectories
@@ -122,8 +123,8 @@ def main(args: argparse.Namespace) -> int:
             f = rep["faults"]
             print(f"faults {f['spec']} (seed {f['seed']}): injected {f['injected']}; "
                   f"seen by the receivers {f['seen_by_receivers']}")
-        if args.plot:
-            print(f"plot: {args.plot}")
+    if args.plot:
+        say(args, f"plot: {args.plot}")
     return 0
 
 

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import shlex
-import sys
 from pathlib import Path
 
 HELP = "DDPG: learn a policy by interaction with the simulated plant (deep deterministic policy gradient)"
@@ -57,7 +56,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override one hyperparameter of the preset (repeatable)")
     p.add_argument("--out", required=True, help="ONNX file to write (its manifest is written beside it)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--resume", action="store_true",
+                   help="continue from NAME.ckpt.pt beside --out (same --plant, --preset, --seed and --set; the "
+                        "budget flags may grow)")
 
 
 def command_line(args: argparse.Namespace, preset: str) -> str:
@@ -77,7 +78,9 @@ def main(args: argparse.Namespace) -> int:
     import numpy as np
     import torch
 
+    from neuroctl.console import progress, say
     from neuroctl.runtime.plant_spec import load_plant_spec
+    from neuroctl.runtime.yamlconf import UserError
     from neuroctl.trainer.ddpg import export, train
 
     spec = load_plant_spec(args.plant)
@@ -89,16 +92,26 @@ def main(args: argparse.Namespace) -> int:
     out.parent.mkdir(parents=True, exist_ok=True)
     log_path = out.with_name(out.stem + ".train.jsonl")
     plot_path = out.with_name(out.stem + ".learning_curve.png")
-    result = train(cfg, spec, device=device, log_path=log_path, progress=not args.no_progress, plot_path=plot_path)
+    ckpt = out.with_name(out.stem + ".ckpt.pt")
+    if args.resume and not ckpt.is_file():
+        raise UserError(f"--resume: no checkpoint {ckpt} (a run with --out {args.out} writes it at every evaluation)")
+    try:
+        result = train(cfg, spec, device=device, log_path=log_path, progress=progress(args), plot_path=plot_path,
+                       checkpoint=ckpt, resume=args.resume)
+    except ValueError as exc:  # a checkpoint of another configuration
+        raise UserError(str(exc)) from None
     mpath = export(result, spec, out, command=command_line(args, preset), preset=preset,
                    extra_hyperparameters={"derived_from": derivation} if derivation else None)
 
     b = result.best
-    print(f"ddpg {spec.name}: {result.episodes} episodes, {result.steps} steps in {result.duration_s:.0f} s; "
-          f"best actor at step {b['step']}: worst OE {b['worst_oe']:.4g} "
-          f"({'pass' if b['worst_oe'] <= cfg.oe_target else 'fail'} at {cfg.oe_target})", file=sys.stderr)
-    print(f"per set point OE: {np.round(np.array(b['oe']), 4).tolist()}", file=sys.stderr)
-    print(f"wrote {out}, {mpath}, {log_path}, {plot_path}")
+    say(args, f"ddpg {spec.name}: {result.episodes} episodes, {result.steps} steps in {result.duration_s:.0f} s "
+              f"(stop: {result.stop}); best actor at step {b['step']}: worst OE {b['worst_oe']:.4g} "
+              f"({'pass' if b['worst_oe'] <= cfg.oe_target else 'fail'} at {cfg.oe_target})")
+    say(args, f"per set point OE: {np.round(np.array(b['oe']), 4).tolist()}")
+    say(args, f"wrote {out}, {mpath}, {log_path}, {plot_path}; training state in {ckpt}")
+    if result.stop == "interrupted":
+        say(args, "interrupted: the best actor so far is exported; continue with the same command and --resume")
+        return 130
     return 0
 
 

@@ -82,15 +82,16 @@ def main(args: argparse.Namespace) -> int:
     if not args.out.endswith(".onnx"):
         raise UserError(f"--out must name an .onnx file, got {args.out!r}")
 
+    from neuroctl.console import progress, say
     from neuroctl.trainer.imitation.train import Hyperparameters, train_imitation
 
     hp = Hyperparameters.for_arch(args.arch, seed=args.seed, window=args.window, epochs=args.epochs,
                                   batch_size=args.batch_size, lr=args.lr)
     res = train_imitation(args.arch, args.plant, args.data, args.out, hp, args.device, command_line(args),
-                          stateful=args.stateful)
+                          stateful=args.stateful, progress=progress(args))
     rmse = ", ".join(f"{v:.4g}" for v in res["validation_rmse_action_units"])
-    print(f"wrote {args.out} and {res['manifest']} in {res['duration_s']:.1f} s "
+    say(args, f"wrote {args.out} and {res['manifest']} in {res['duration_s']:.1f} s "
           f"(best epoch {res['best_epoch']} of {res['epochs_run']}, validation RMSE {rmse})")
     if "stateful_manifest" in res:
-        print(f"wrote the stateful export {res['stateful_manifest']}")
+        say(args, f"wrote the stateful export {res['stateful_manifest']}")
     return 0

@@ -41,3 +41,49 @@ def test_unknown_plant_is_one_line_error_without_traceback():
     assert out.returncode == 2
     assert "Traceback" not in out.stderr
     assert "no_such_plant" in out.stderr and "paper_machine" in out.stderr
+
+
+def test_set_points_of_any_sign_parse_in_every_command_that_takes_them():
+    from neuroctl.cli import build_parser
+
+    p = build_parser()
+    for cmd in (["eval", "--plant", "P", "--model", "mpc"], ["sil", "--plant", "P", "--model", "m.onnx",
+                                                             "--transport", "can"]):
+        args = p.parse_args([*cmd, "--setpoint", "2,-1", "-1.5,0.5", "-2e-1,-3", "--steps", "5"])
+        assert args.setpoint == ["2,-1", "-1.5,0.5", "-2e-1,-3"] and args.steps == 5
+    assert p.parse_args(["setpoint", "-1.5,0.5"]).value == "-1.5,0.5"
+    assert p.parse_args(["eval", "--plant", "P", "--model", "mpc", "--setpoint", "1", "--y0", "-1,-2"]).y0 == "-1,-2"
+
+
+def test_every_command_has_one_quiet_flag():
+    from neuroctl.cli import build_parser
+
+    p = build_parser()
+    for name, _ in COMMANDS:
+        if name == "train":
+            for algo in ("imitation", "ddpg"):
+                assert "--quiet" in neuroctl("train", algo, "--help").stdout
+            continue
+        assert "--quiet" in neuroctl(name, "--help").stdout, name
+    assert "--no-progress" not in neuroctl("train", "ddpg", "--help").stdout
+    assert p.parse_args(["models", "-q"]).quiet
+
+
+def test_a_bad_hyperparameter_names_its_key():
+    out = neuroctl("train", "ddpg", "--plant", "siso", "--set", "gamma=abc", "--out", "/nonexistent/x.onnx")
+    assert out.returncode == 2 and "Traceback" not in out.stderr
+    assert "gamma=abc: expected a number" in out.stderr
+    out = neuroctl("train", "ddpg", "--plant", "siso", "--set", "batch_norm=maybe", "--out", "/nonexistent/x.onnx")
+    assert out.returncode == 2 and "batch_norm=maybe: expected true or false" in out.stderr
+
+
+def test_messages_go_to_stderr_and_results_to_stdout(tmp_path):
+    plot = tmp_path / "pm.png"
+    out = neuroctl("eval", "--plant", "siso", "--model", "mpc", "--setpoint", "5", "--steps", "30", "--json",
+                   "--plot", str(plot))
+    assert out.returncode == 0, out.stderr
+    assert json.loads(out.stdout)["runs"][0]["setpoint"] == [5.0]   # stdout: the result alone
+    assert f"plot: {plot}" in out.stderr and plot.is_file()
+    quiet = neuroctl("eval", "--plant", "siso", "--model", "mpc", "--setpoint", "5", "--steps", "30", "--json",
+                     "--plot", str(plot), "--quiet")
+    assert quiet.stderr == "" and json.loads(quiet.stdout) == json.loads(out.stdout)

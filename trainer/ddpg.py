@@ -136,7 +136,12 @@ class DDPGConfig:
         for key, text in items.items():
             if key not in known:
                 raise KeyError(f"unknown hyperparameter {key!r}; known: {', '.join(sorted(known))}")
-            out[key] = _parse_like(getattr(self, key), text)
+            current = getattr(self, key)
+            try:
+                out[key] = _parse_like(current, text)
+            except (ValueError, TypeError) as exc:  # json.JSONDecodeError is a ValueError
+                raise ValueError(f"{key}={text}: expected {_kind_of(current)} like the preset's {current!r} "
+                                 f"({exc})") from None
         return replace(self, **out)
 
 
@@ -148,7 +153,11 @@ def _parse_like(current: Any, text: str) -> Any:
     else:
         value = json.loads(text) if text[:1] in "[{" else text
     if isinstance(current, bool):
-        return bool(value) if not isinstance(value, str) else value.lower() in ("1", "yes", "true")
+        if isinstance(value, bool):
+            return value
+        if str(value).lower() in ("1", "yes", "0", "no"):
+            return str(value).lower() in ("1", "yes")
+        raise ValueError(f"not a boolean: {text!r}")
     if isinstance(current, int) and not isinstance(current, bool):
         return int(float(value))
     if isinstance(current, float) or (current is None and _is_number(value)):
@@ -157,6 +166,18 @@ def _parse_like(current: Any, text: str) -> Any:
         value = json.loads(text) if isinstance(value, str) else value
         return tuple(tuple(v) if isinstance(v, list) else v for v in value)
     return value
+
+
+def _kind_of(current: Any) -> str:
+    if isinstance(current, bool):
+        return "true or false"
+    if isinstance(current, int):
+        return "an integer"
+    if isinstance(current, float):
+        return "a number"
+    if isinstance(current, tuple):
+        return "a JSON list"
+    return "a value"
 
 
 def _is_number(v: Any) -> bool:
@@ -478,33 +499,56 @@ class TrainResult:
 
 
 def train(cfg: DDPGConfig, plant: PlantSpec | str, *, device: str = "cpu", log_path: str | Path | None = None,
-          progress: bool = True, plot_path: str | Path | None = None) -> TrainResult:
+          progress: bool = True, plot_path: str | Path | None = None, checkpoint: str | Path | None = None,
+          resume: bool = False) -> TrainResult:
     """Algorithm 1: prefill the replay memory, then per step act with noise, store, learn; every
-    ``eval_every`` steps evaluate greedily and keep the best actor; stop at the first stop rule."""
+    ``eval_every`` steps evaluate greedily and keep the best actor; stop at the first stop rule.
+
+    With ``checkpoint`` the whole training state (networks, optimisers, replay memory, noise,
+    random generators, counters, evaluations and the best actor) is written there after every
+    evaluation and on Ctrl-C, which then ends the run like a stop rule (the best actor so far is
+    returned).  ``resume`` continues from that file instead of starting afresh.
+    """
     cfg.check()
     wall0, load0 = time.perf_counter(), os.getloadavg()
     spec = load_plant_spec(plant) if isinstance(plant, str) else plant
     agent = setup(cfg, spec, device)
-    log = TrainLog(log_path, cfg.episodes if progress else None, f"ddpg {spec.name}")
-    log.write({"type": "config", "plant": spec.name, "config": cfg.to_dict(), "features": agent.features.to_dict()})
-    prefill(agent)
-
     tally, sel = Tally(cfg.n_envs), Selection()
-    obs = agent.env.reset()
-    agent.ou.reset()
     next_eval, stop = cfg.eval_every, "episodes"
-    while tally.episodes < cfg.episodes:
-        next_obs, r, term, trunc = explore(agent, obs, tally.steps)
-        tally.step(r)
-        learn(agent, agent.memory.sample(cfg.batch_size, agent.device))
-        obs = end_episodes(agent, tally, log, next_obs, term, trunc)
-        if tally.steps >= next_eval:
-            next_eval += cfg.eval_every
-            evaluate_and_select(agent, sel, tally, log)
-        reason = stop_rule(cfg, tally.steps, sel.passes_in_row, tally.elapsed())
-        if reason:
-            stop = reason
-            break
+    if resume:
+        obs, next_eval = load_checkpoint(checkpoint, agent, tally, sel)
+    log = TrainLog(log_path, cfg, progress, f"ddpg {spec.name}", append=resume)
+    if resume:
+        log.write({"type": "resume", "steps": tally.steps, "episodes": tally.episodes})
+        log.progress(tally)
+    else:
+        log.write({"type": "config", "plant": spec.name, "config": cfg.to_dict(),
+                   "features": agent.features.to_dict()})
+        prefill(agent)
+        obs = agent.env.reset()
+        agent.ou.reset()
+    try:
+        while tally.episodes < cfg.episodes:
+            next_obs, r, term, trunc = explore(agent, obs, tally.steps)
+            tally.step(r)
+            learn(agent, agent.memory.sample(cfg.batch_size, agent.device))
+            obs = end_episodes(agent, tally, log, next_obs, term, trunc)
+            log.progress(tally)
+            if tally.steps >= next_eval:
+                next_eval += cfg.eval_every
+                evaluate_and_select(agent, sel, tally, log)
+                if checkpoint:
+                    save_checkpoint(checkpoint, agent, tally, sel, obs, next_eval)
+            reason = stop_rule(cfg, tally.steps, sel.passes_in_row, tally.elapsed())
+            if reason:
+                stop = reason
+                break
+    except KeyboardInterrupt:
+        # Between two steps or inside one: either way the state saved is that of the last whole
+        # step (an interrupted step's transition may be stored twice on resume, nothing worse).
+        stop = "interrupted"
+        if checkpoint:
+            save_checkpoint(checkpoint, agent, tally, sel, obs, next_eval)
 
     result = finish(agent, sel, tally, log, stop)
     result.wall_s = time.perf_counter() - wall0
@@ -652,15 +696,28 @@ class Tally:
 
 
 class TrainLog:
-    """The JSON-lines training log and the progress bar, each optional."""
+    """The JSON-lines training log and the progress bar, each optional.
 
-    def __init__(self, path: str | Path | None, bar_total: int | None, desc: str) -> None:
-        self.file = open(path, "w") if path else None  # noqa: SIM115 - closed by close()
+    The bar counts environment steps when a step budget is set, else episodes; it is closed at
+    the count the run really reached, so it ends where the run ends (a stop rule usually ends a
+    run before its episode budget).
+    """
+
+    def __init__(self, path: str | Path | None, cfg: DDPGConfig, progress: bool, desc: str,
+                 append: bool = False) -> None:
+        self.file = open(path, "a" if append else "w") if path else None  # noqa: SIM115 - closed by close()
         self.bar = None
-        if bar_total is not None:
+        self.by_steps = bool(cfg.max_steps)
+        if progress:
             from tqdm import tqdm
 
-            self.bar = tqdm(total=bar_total, unit="ep", desc=desc, dynamic_ncols=True)
+            total, unit = (cfg.max_steps, "step") if self.by_steps else (cfg.episodes, "ep")
+            self.bar = tqdm(total=total, unit=unit, desc=desc, dynamic_ncols=True, mininterval=0.5)
+
+    def progress(self, tally: Tally) -> None:
+        if self.bar:
+            n = tally.steps if self.by_steps else tally.episodes
+            self.bar.update(n - self.bar.n)
 
     def write(self, rec: dict[str, Any]) -> None:
         if self.file:
@@ -669,6 +726,8 @@ class TrainLog:
 
     def close_bar(self) -> None:
         if self.bar:
+            self.bar.total = self.bar.n  # the run ends here, whatever its budget said
+            self.bar.refresh()
             self.bar.close()
             self.bar = None
 
@@ -691,8 +750,6 @@ def end_episodes(agent: Agent, tally: Tally, log: TrainLog, next_obs: np.ndarray
                    "return": float(tally.ep_return[i]), "length": int(tally.ep_len[i]), "reached": bool(term[i]),
                    "setpoint": agent.env.y_sp[i].tolist(), "sigma": agent.ou.sigma,
                    "time_s": round(tally.elapsed(), 2)})
-        if log.bar:
-            log.bar.update(1)
     tally.ep_return[done] = 0.0
     tally.ep_len[done] = 0
     agent.ou.reset(done)
@@ -741,6 +798,83 @@ def stop_rule(cfg: DDPGConfig, steps: int, passes_in_row: int, elapsed_s: float)
     if cfg.minutes and elapsed_s > cfg.minutes * 60:
         return "minutes"
     return None
+
+
+# ----------------------------------------------------------------------------------------------
+# Checkpoints: everything the loop needs to go on where it stopped
+# ----------------------------------------------------------------------------------------------
+
+CHECKPOINT_FORMAT = "neuroctl.ddpg-checkpoint/1"
+_ENV_ARRAYS = ("y", "y_sp", "u_prev", "t", "hold", "noise_std")
+
+
+def save_checkpoint(path: str | Path, agent: Agent, tally: Tally, sel: Selection, obs: np.ndarray,
+                    next_eval: int) -> None:
+    """Write the training state to ``path`` (atomically: a crash mid-write keeps the previous one)."""
+    env = agent.env
+    state = {
+        "format": CHECKPOINT_FORMAT, "config": agent.cfg.to_dict(), "plant": agent.spec.name,
+        "nets": {k: getattr(agent, k).state_dict() for k in ("actor", "critic", "actor_t", "critic_t")},
+        "optim": {"opt_a": agent.opt_a.state_dict(), "opt_c": agent.opt_c.state_dict()},
+        "memory": {"data": agent.memory.data, "pos": agent.memory.pos, "size": agent.memory.size,
+                   "rng": agent.memory.rng.bit_generator.state},
+        "noise": {"x": agent.ou.x, "sigma": agent.ou.sigma}, "rng": agent.rng.bit_generator.state,
+        "torch_rng": torch.get_rng_state(),
+        "env": {**{k: getattr(env, k) for k in _ENV_ARRAYS}, "plant_x": env.plant.x, "u_rest": env.plant.u_rest,
+                "hist_buf": env.hist.buf, "hist_e_int": env.hist.e_int, "rng": env.rng.bit_generator.state,
+                "plant_rng": env.plant.rng.bit_generator.state},
+        "tally": {"steps": tally.steps, "episodes": tally.episodes, "returns": tally.returns,
+                  "ep_return": tally.ep_return, "ep_len": tally.ep_len, "elapsed": tally.elapsed()},
+        "selection": {"evals": sel.evals, "best": sel.best, "best_state": sel.best_state,
+                      "first_pass": sel.first_pass, "passes_in_row": sel.passes_in_row},
+        "obs": obs, "next_eval": next_eval,
+    }
+    path = Path(path)
+    tmp = path.with_name(path.name + ".part")
+    torch.save(state, tmp)
+    tmp.replace(path)
+
+
+def load_checkpoint(path: str | Path, agent: Agent, tally: Tally, sel: Selection) -> tuple[np.ndarray, int]:
+    """Restore ``agent``, ``tally`` and ``sel`` from ``path``; return the observation and next evaluation step.
+
+    The configuration must be the checkpoint's, but for the stop budgets (episodes, steps,
+    minutes, stop_after_passes), which a resumed run may extend.
+    """
+    state = torch.load(path, map_location=agent.device, weights_only=False)
+    if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
+        raise ValueError(f"{path}: not a DDPG checkpoint ({CHECKPOINT_FORMAT})")
+    budgets = {"episodes", "max_steps", "minutes", "stop_after_passes"}
+    ours, theirs = agent.cfg.to_dict(), state["config"]
+    changed = sorted(k for k in set(ours) | set(theirs) if k not in budgets and ours.get(k) != theirs.get(k))
+    if state["plant"] != agent.spec.name or changed:
+        what = f"plant {state['plant']!r}" if state["plant"] != agent.spec.name else ", ".join(changed)
+        raise ValueError(f"{path} was made with another {'plant' if 'plant' in what else 'configuration'}: "
+                         f"{what} differ (resume with the same --plant, --preset, --seed and --set)")
+    for k, sd in state["nets"].items():
+        getattr(agent, k).load_state_dict(sd)
+    agent.opt_a.load_state_dict(state["optim"]["opt_a"])
+    agent.opt_c.load_state_dict(state["optim"]["opt_c"])
+    mem = state["memory"]
+    agent.memory.data, agent.memory.pos, agent.memory.size = mem["data"], mem["pos"], mem["size"]
+    agent.memory.rng.bit_generator.state = mem["rng"]
+    agent.ou.x, agent.ou.sigma = state["noise"]["x"], state["noise"]["sigma"]
+    agent.rng.bit_generator.state = state["rng"]
+    torch.set_rng_state(state["torch_rng"])
+    env, es = agent.env, state["env"]
+    for k in _ENV_ARRAYS:
+        setattr(env, k, es[k])
+    env.plant.x, env.plant.u_rest = es["plant_x"], es["u_rest"]
+    env.hist.buf, env.hist.e_int = es["hist_buf"], es["hist_e_int"]
+    env.rng.bit_generator.state = es["rng"]
+    env.plant.rng.bit_generator.state = es["plant_rng"]
+    t = state["tally"]
+    tally.steps, tally.episodes, tally.returns = t["steps"], t["episodes"], list(t["returns"])
+    tally.ep_return, tally.ep_len = t["ep_return"], t["ep_len"]
+    tally.t0 = time.perf_counter() - t["elapsed"]
+    for k, v in state["selection"].items():
+        setattr(sel, k, v)
+    return state["obs"], int(state["next_eval"])
 
 
 def finish(agent: Agent, sel: Selection, tally: Tally, log: TrainLog, stop: str) -> TrainResult:

@@ -195,6 +195,9 @@ class MPC:
         # clip below, so they are used (and counted) rather than thrown away.
         self._usable = {int(osqp.SolverStatus.OSQP_SOLVED_INACCURATE),
                         int(osqp.SolverStatus.OSQP_MAX_ITER_REACHED)}
+        # OSQP catches SIGINT during a solve and returns this status instead of letting Python
+        # see it: Ctrl-C must stop the run, not become a failed QP in the data.
+        self._interrupted = int(osqp.SolverStatus.OSQP_SIGINT)
         self.reset(np.clip(np.zeros(n_u), self.u_min, self.u_max))
         return self
 
@@ -228,6 +231,8 @@ class MPC:
         solver.update(q=self._q, l=self._l, u=self._u)
         res = solver.solve(raise_error=False)
         status = res.info.status_val
+        if status == self._interrupted:
+            raise KeyboardInterrupt
         self.n_steps += 1
         if status == self._solved:
             dx = res.x

@@ -123,16 +123,18 @@ def _run(sim: Plant, mpc: MPC, y_sp: np.ndarray, progress: bool) -> tuple[np.nda
 
         bar = tqdm(total=n, unit="sample", desc="mpc-data", mininterval=0.5, dynamic_ncols=True)
     update, step, ts = mpc.update, sim.step, sim.ts
-    for start in range(0, n, PROGRESS_CHUNK):
-        for k in range(start, min(n, start + PROGRESS_CHUNK)):
-            u = update(y, y_sp[k], k * ts)
-            ys[k] = y
-            us[k] = u
-            y = step(u)[0]
+    try:
+        for start in range(0, n, PROGRESS_CHUNK):
+            for k in range(start, min(n, start + PROGRESS_CHUNK)):
+                u = update(y, y_sp[k], k * ts)  # Ctrl-C, even inside OSQP, raises here
+                ys[k] = y
+                us[k] = u
+                y = step(u)[0]
+            if bar is not None:
+                bar.update(min(n, start + PROGRESS_CHUNK) - start)
+    finally:
         if bar is not None:
-            bar.update(min(n, start + PROGRESS_CHUNK) - start)
-    if bar is not None:
-        bar.close()
+            bar.close()
     return us, ys, u_init
 
 

@@ -214,7 +214,7 @@ def _eval_loss(policy, x: torch.Tensor, t: torch.Tensor, w: torch.Tensor, c: tor
 
 def fit(policy: torch.nn.Module, x_t: np.ndarray, a_t: np.ndarray, x_v: np.ndarray, a_v: np.ndarray,
         hp: Hyperparameters, device: torch.device, w_t: np.ndarray, w_v: np.ndarray, desc: str = "train",
-        c_t: np.ndarray | None = None, c_v: np.ndarray | None = None) -> dict:
+        c_t: np.ndarray | None = None, c_v: np.ndarray | None = None, progress: bool = True) -> dict:
     """Adam on (weighted, censored at the limits) MSE in normalised action units, early-stopped on the
     validation loss; keeps the best."""
     policy.to(device)
@@ -240,7 +240,7 @@ def fit(policy: torch.nn.Module, x_t: np.ndarray, a_t: np.ndarray, x_v: np.ndarr
     gen = torch.Generator(device="cpu").manual_seed(hp.seed)
     history = {"epoch": [0], "train": [_eval_loss(policy, xt, tt, wt, ct)], "val": [_eval_loss(policy, xv, tv, wv, cv)]}
     best_val, best_state, best_epoch, stale = history["val"][0], copy.deepcopy(policy.state_dict()), 0, 0
-    bar = tqdm(range(1, hp.epochs + 1), desc=desc, unit="epoch", dynamic_ncols=True)
+    bar = tqdm(range(1, hp.epochs + 1), desc=desc, unit="epoch", dynamic_ncols=True, disable=not progress)
     for epoch in bar:
         policy.train()
         perm = torch.randperm(len(xt), generator=gen).to(device)
@@ -266,6 +266,8 @@ def fit(policy: torch.nn.Module, x_t: np.ndarray, a_t: np.ndarray, x_v: np.ndarr
             stale += 1
             if stale >= hp.patience and epoch >= hp.min_epoch_fraction * hp.epochs:
                 break
+    bar.total = bar.n  # early stopping ends the run before the epoch budget: so does the bar
+    bar.refresh()
     bar.close()
     policy.load_state_dict(best_state)
     return {"history": history, "best_epoch": best_epoch, "epochs_run": history["epoch"][-1],
@@ -307,7 +309,8 @@ def loss_plot_path(out: Path) -> Path:
 
 
 def train_imitation(arch: str, plant_name: str, data: list[str], out: str, hp: Hyperparameters,
-                    device_name: str = "auto", command: str = "", stateful: bool = False) -> dict:
+                    device_name: str = "auto", command: str = "", stateful: bool = False,
+                    progress: bool = True) -> dict:
     """The whole job: returns the manifest's training metrics.
 
     ``stateful``: also write ``<out stem>.stateful.onnx``, the same trained policy exported with
@@ -346,7 +349,8 @@ def train_imitation(arch: str, plant_name: str, data: list[str], out: str, hp: H
     if hasattr(policy, "init_linear_path"):
         extra["linear_path_r2"] = policy.init_linear_path(x_t, a_t, w_t, c_t)
     extra["samples_at_limits"] = int(np.count_nonzero(np.any(c_t != 0, axis=1)))
-    result = fit(policy, x_t, a_t, x_v, a_v, hp, device, w_t, w_v, desc=f"{arch} {plant.name}", c_t=c_t, c_v=c_v)
+    result = fit(policy, x_t, a_t, x_v, a_v, hp, device, w_t, w_v, desc=f"{arch} {plant.name}", c_t=c_t, c_v=c_v,
+                 progress=progress)
     policy.to("cpu")
 
     with torch.no_grad():
