@@ -56,6 +56,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override one hyperparameter of the preset (repeatable)")
     p.add_argument("--out", required=True, help="ONNX file to write (its manifest is written beside it)")
+    # The old spelling, kept working for scripts (hidden: --quiet is the one to use).
+    p.add_argument("--no-progress", dest="quiet", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--resume", action="store_true",
                    help="continue from NAME.ckpt.pt beside --out (same --plant, --preset, --seed and --set; the "
                         "budget flags may grow)")

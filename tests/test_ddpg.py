@@ -119,7 +119,7 @@ def test_tiny_training_via_cli_gives_an_actor_the_runtime_runs(tmp_path):
     out = tmp_path / "siso_tiny.onnx"
     cmd = [sys.executable, "-m", "neuroctl", "train", "ddpg", "--plant", "siso", "--steps", "200", "--seed", "1",
            "--set", "prefill_steps=150", "--set", "eval_every=100", "--set", "eval_steps=120",
-           "--no-progress", "--out", str(out)]
+           "--quiet", "--out", str(out)]
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert res.returncode == 0, res.stderr[-2000:]
     manifest = json.loads(out.with_name("siso_tiny.manifest.json").read_text())
