@@ -18,7 +18,8 @@ trajectory equals the in-process simulation bit for bit, and MSE/OE equal 'eval'
                      file>', listening on a free loopback port, multicast scouting off); the plant
                      bridge runs here and connects to it.
   --transport can    a python-can 'virtual' bus (in-process): the runtime's loop and the bridge
-                     are two threads here, exchanging the CAN FD frames of runtime/neuroctl.dbc.
+                     are two threads here, exchanging the CAN FD frames of runtime/neuroctl.dbc
+                     (with --classic-can: the classic 8-byte frames of runtime/neuroctl_classic.dbc).
 
 Each run starts the plant at rest at --y0 and the runtime on the plant's resting input, with
 the set point in force from the first sample (as 'eval' does).  Everything started is stopped
@@ -28,6 +29,7 @@ examples:
   neuroctl sil --plant siso --model exported_models/siso_ddpg.onnx --transport zenoh --setpoint 5
   neuroctl sil --plant siso --model exported_models/siso_ddpg.onnx --transport can --setpoint 2 5 8 \\
       --steps 300 --json
+  neuroctl sil --plant siso --model exported_models/siso_ddpg.onnx --transport can --classic-can --setpoint 5 --json
   neuroctl sil --plant distillation --model exported_models/distillation_ddpg.onnx --transport can \\
       --setpoint 2.5,2 --steps 1000 --plot sil.png
   neuroctl sil --plant siso --model exported_models/siso_ddpg.onnx --transport zenoh --setpoint 5 --gain-scale 1.2
@@ -59,6 +61,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--model", required=True, metavar="{NAME|PATH.onnx}",
                    help="a shipped model's name (neuroctl models) or an exported model, its manifest beside it")
     p.add_argument("--transport", required=True, choices=("zenoh", "can"), help="how the runtime and plant talk")
+    p.add_argument("--classic-can", action="store_true",
+                   help="CAN: classic 8-byte frames (runtime/neuroctl_classic.dbc, fd: false) instead of CAN FD")
     p.add_argument("--setpoint", required=True, nargs="+", metavar="SP",
                    help="one or more constant set points, one run each; MIMO: comma tuple, e.g. 2.5,2")
     p.add_argument("--steps", type=int, default=1000, help="samples per run (default 1000)")
@@ -95,7 +99,7 @@ def main(args: argparse.Namespace) -> int:
         raise UserError(f"--model {args.model!r}: expected an existing .onnx file with its manifest beside it")
 
     link = LinkOptions(parse_faults(args.faults) if args.faults else None,
-                       Path(args.link_key) if args.link_key else None, args.seed)
+                       Path(args.link_key) if args.link_key else None, args.seed, can_fd=not args.classic_can)
     link.key  # noqa: B018  (read now: a bad key file is one line before anything starts)
     if link.key_file is not None and args.transport == "can" and max(spec.n_u, spec.n_y) > 3:
         raise UserError(f"--link-key on CAN: a keyed frame holds 3 values, {spec.name} has n_u={spec.n_u}, "

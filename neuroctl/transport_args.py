@@ -12,7 +12,8 @@ import argparse
 # deploy-file key -> the option that sets it here (for error messages)
 FLAGS = {"kind": "--transport", "type": "--transport", "prefix": "--prefix", "listen": "--listen",
          "connect": "--connect", "mode": "--mode", "interface": "--can-interface", "channel": "--can-channel",
-         "node_id": "--node-id", "zenoh_config": "--zenoh-config", "auth.key_file": "--link-key"}
+         "bitrate": "--can-bitrate", "fd": "--classic-can", "node_id": "--node-id", "zenoh_config": "--zenoh-config",
+         "auth.key_file": "--link-key"}
 
 
 def add_transport_arguments(p: argparse.ArgumentParser, *, default: str | None = None,
@@ -32,9 +33,14 @@ def add_transport_arguments(p: argparse.ArgumentParser, *, default: str | None =
     z.add_argument("--zenoh-config", default=None, metavar="FILE.json5",
                    help="Zenoh's own settings (TLS, access control) under ours (docs/deploy.md)")
     c = p.add_argument_group("CAN (docs/protocol.md)")
-    c.add_argument("--can-interface", choices=("socketcan", "virtual"), default="socketcan",
-                   help="python-can interface (default socketcan)")
-    c.add_argument("--can-channel", default="can0", help="CAN channel (default can0)")
+    c.add_argument("--can-interface", default=None, metavar="NAME",
+                   help="any python-can interface: socketcan, pcan, kvaser, slcan, gs_usb, virtual, ... (default: "
+                        "python-can's configuration, CAN_INTERFACE or ~/.canrc, else socketcan)")
+    c.add_argument("--can-channel", default=None, help="CAN channel (default: python-can's configuration, else can0)")
+    c.add_argument("--can-bitrate", type=int, default=None, metavar="BIT/S",
+                   help="bit rate, where the interface sets it")
+    c.add_argument("--classic-can", action="store_true",
+                   help="classic 8-byte frames (runtime/neuroctl_classic.dbc) instead of CAN FD")
     c.add_argument("--node-id", type=int, default=0, help="the loop's node id: frame IDs + 16 x node id (default 0)")
     p.add_argument("--link-key", default=None, metavar="FILE",
                    help="the loop's link key (32 bytes, 'neuroctl keygen --link FILE'): every frame is "
@@ -52,7 +58,13 @@ def transport_section(args: argparse.Namespace) -> dict:
         if getattr(args, "zenoh_config", None):
             data["zenoh_config"] = args.zenoh_config
     else:
-        data = {"kind": "can", "interface": args.can_interface, "channel": args.can_channel, "node_id": args.node_id}
+        data = {"kind": "can", "node_id": args.node_id}
+        for key, value in (("interface", args.can_interface), ("channel", args.can_channel),
+                           ("bitrate", getattr(args, "can_bitrate", None))):
+            if value is not None:
+                data[key] = value
+        if getattr(args, "classic_can", False):
+            data["fd"] = False
     if getattr(args, "link_key", None):
         data["auth"] = {"key_file": args.link_key}
     return data

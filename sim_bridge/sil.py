@@ -24,6 +24,7 @@ class LinkOptions:
     faults: object = None           # a FaultSpec, or None
     key_file: Path | None = None
     seed: int = 0
+    can_fd: bool = True             # CAN: FD frames, or classic 8-byte frames (runtime/neuroctl_classic.dbc)
 
     @property
     def key(self) -> bytes | None:
@@ -292,7 +293,7 @@ def _run_can(tmp, i: int, deploy: dict, new_plant, spec, steps: int, y0, sp, lin
 
     channel = f"neuroctl-sil-{os.getpid()}-{i}"
     deploy = {**deploy, "transport": {"kind": "can", "interface": "virtual", "channel": channel,
-                                      **_transport_extra(link)}}
+                                      "fd": link.can_fd, **_transport_extra(link)}}
     cfg = _validate(deploy, tmp / f"deploy_{i}.yaml")
     loop = build_loop(cfg)
     stop = threading.Event()
@@ -308,9 +309,10 @@ def _run_can(tmp, i: int, deploy: dict, new_plant, spec, steps: int, y0, sp, lin
     thread.start()
     key = link.key
     watch = _StatusWatch(CanTransport("operator", spec.n_u, spec.n_y, interface="virtual", channel=channel,
-                                      key=key)) if link.stall else _NoWatch()
+                                      key=key, fd=link.can_fd)) if link.stall else _NoWatch()
     try:
-        transport = CanTransport("plant", spec.n_u, spec.n_y, interface="virtual", channel=channel, key=key)
+        transport = CanTransport("plant", spec.n_u, spec.n_y, interface="virtual", channel=channel, key=key,
+                                 fd=link.can_fd)
         transport.open()
         try:
             bridge, injector = _bridge(plant, transport, spec, link, lambda: not thread.is_alive())

@@ -54,7 +54,7 @@ def test_can_keys():
      "no listen endpoints in mode 'client'"),
     ({"kind": "zenoh", "listen": [], "connect": []}, "transport.listen", "at least one listen or connect"),
     ({"kind": "zenoh", "multicast_scouting": "no"}, "transport.multicast_scouting", "true or false"),
-    ({"kind": "can", "interface": "pcan"}, "transport.interface", "one of socketcan, virtual"),
+    ({"kind": "can", "interface": "pcna"}, "transport.interface", "a python-can interface: "),
     ({"kind": "can", "node_id": 64}, "transport.node_id", "0..63"),
     ({"kind": "can", "node_id": -1}, "transport.node_id", ">= 0"),
     ({"kind": "can", "bitrate": "fast"}, "transport.bitrate", "an integer"),

@@ -28,6 +28,7 @@ import numpy as np
 from neuroctl.runtime.fallback import OTHER_REASON_CODE, REASON_CODES, REASON_NAMES
 from neuroctl.runtime.transport.auth import frame_mac, mac_ok
 from neuroctl.runtime.transport.base import ROLES, Counters, Sample, Transport
+from neuroctl.runtime.transport.can_classic import CLASSIC_MAX_NODE_ID, PIECES, Assembler, piece_id, split
 from neuroctl.runtime.transport.errors import TransportOpenError
 from neuroctl.runtime.transport.sequence import (
     DEFAULT_SILENCE_S,
@@ -53,7 +54,6 @@ _HEAD = struct.Struct("<BBBBIId")  # Counter, Count|Applied<<4, Version, Flags, 
 VALUES_OFFSET = _HEAD.size         # 20
 MAC_OFFSET = VALUES_OFFSET + 8 * MAX_VALUES_KEYED  # 44
 CRC_OFFSET = 60
-INTERFACES = ("socketcan", "virtual")
 SEQ_MODULUS = 2**32
 UINT32_MAX = 2**32 - 1
 
@@ -128,16 +128,16 @@ class CanTransport(Transport):
     """One role's view of a control loop on a CAN FD bus (python-can: socketcan, or virtual in tests)."""
 
     def __init__(
-        self, role: str, n_u: int = 1, n_y: int = 1, *, interface: str = "socketcan", channel: str = "can0",
-        node_id: int = 0, bitrate: int | None = None, data_bitrate: int | None = None, bitrate_switch: bool = True,
-        key: bytes | None = None, silence_s: float = DEFAULT_SILENCE_S,
+        self, role: str, n_u: int = 1, n_y: int = 1, *, interface: str | None = "socketcan",
+        channel: str | int | None = "can0", node_id: int = 0, bitrate: int | None = None,
+        data_bitrate: int | None = None, bitrate_switch: bool = True, key: bytes | None = None,
+        silence_s: float = DEFAULT_SILENCE_S, fd: bool = True, bus_options: dict | None = None,
     ) -> None:
         if role not in ROLES:
             raise ValueError(f"role must be one of {ROLES}, got {role!r}")
-        if interface not in INTERFACES:
-            raise ValueError(f"interface must be one of {INTERFACES}, got {interface!r}")
-        if not 0 <= node_id <= MAX_NODE_ID:
-            raise ValueError(f"node_id must be 0..{MAX_NODE_ID}, got {node_id}")
+        max_node = MAX_NODE_ID if fd else CLASSIC_MAX_NODE_ID
+        if not 0 <= node_id <= max_node:
+            raise ValueError(f"node_id must be 0..{max_node}, got {node_id}")
         capacity = MAX_VALUES if key is None else MAX_VALUES_KEYED
         if max(n_u, n_y) > capacity:
             raise ValueError(f"a CAN frame carries at most {capacity} values{' with a MAC' if key else ''}; "
@@ -145,7 +145,11 @@ class CanTransport(Transport):
         self.role, self.n_u, self.n_y = role, n_u, n_y
         self.interface, self.channel, self.node_id = interface, channel, node_id
         self.bitrate, self.data_bitrate, self.bitrate_switch = bitrate, data_bitrate, bitrate_switch
+        # interface/channel None: python-can's own configuration (can.ini, CAN_INTERFACE, ...) decides.
+        self.fd, self.bus_options = fd, dict(bus_options or {})
         self.key, self.capacity = key, capacity
+        self._pieces: dict[int, tuple[str, int]] = {}   # classic: piece ID -> (kind, piece)
+        self._assemblers: dict[str, Assembler] = {}
         self.counters = Counters()
         self.link = LinkStats()
         self.stream = new_stream_id()
@@ -177,19 +181,30 @@ class CanTransport(Transport):
             self._layouts[kind] = _Layout(message, message.frame_id + shift)
         receives = RECEIVES[self.role] + (("status",) if self.role == "operator" else ())
         self._kind_of_id = {self._layouts[k].frame_id: k for k in receives}
+        if self.fd:
+            ids = list(self._kind_of_id)
+        else:  # classic CAN: each frame arrives as pieces on IDs of their own (runtime/neuroctl_classic.dbc)
+            self._pieces = {piece_id(self.node_id, k, p): (k, p) for k in receives for p in range(PIECES)}
+            self._assemblers = {k: Assembler(k) for k in receives}
+            ids = list(self._pieces)
         # Filters let socketcan drop other traffic in the kernel; exact 11-bit matches.
-        filters = [{"can_id": fid, "can_mask": 0x7FF, "extended": False} for fid in self._kind_of_id]
-        kwargs: dict = {"fd": True, "can_filters": filters or None, "receive_own_messages": False}
-        if self.bitrate is not None:
-            kwargs["bitrate"] = self.bitrate
-        if self.data_bitrate is not None:
-            kwargs["data_bitrate"] = self.data_bitrate
+        filters = [{"can_id": fid, "can_mask": 0x7FF, "extended": False} for fid in ids]
+        # Our keys first, then whatever else the deploy file passes to python-can; interface and
+        # channel only where given, so python-can's can.ini / CAN_INTERFACE / CAN_CHANNEL apply.
+        kwargs: dict = {"fd": self.fd, "can_filters": filters or None, "receive_own_messages": False}
+        for name in ("interface", "channel", "bitrate", "data_bitrate"):
+            if getattr(self, name) is not None:
+                kwargs[name] = getattr(self, name)
+        kwargs.update(self.bus_options)
+        where = f"{self.interface or '(python-can config)'}:{self.channel if self.channel is not None else '?'}"
         try:
-            self._bus = can.Bus(interface=self.interface, channel=self.channel, **kwargs)
-        except (can.CanError, OSError, ValueError) as exc:
-            raise TransportOpenError(f"cannot open CAN FD bus {self.interface}:{self.channel}: {exc} (a socketcan "
-                                     "interface must be up in FD mode: ip link set can0 up type can bitrate "
-                                     "500000 dbitrate 2000000 fd on)") from None
+            self._bus = can.Bus(**kwargs)
+        except (can.CanError, OSError, ValueError, TypeError, ImportError, NotImplementedError) as exc:
+            hint = ("a socketcan interface must be up in FD mode: ip link set can0 up type can bitrate 500000 "
+                    "dbitrate 2000000 fd on" if self.fd else "a socketcan interface must be up: ip link set can0 "
+                    "up type can bitrate 500000")
+            raise TransportOpenError(f"cannot open {'CAN FD' if self.fd else 'classic CAN'} bus {where}: "
+                                     f"{type(exc).__name__}: {exc} ({hint})") from None
 
     def close(self) -> None:
         if self._bus is not None:
@@ -241,6 +256,8 @@ class CanTransport(Transport):
 
     def _put(self, frame_id: int, data: bytes) -> bool:
         can = self._can
+        if not self.fd:
+            return self._put_classic(frame_id, data)
         msg = can.Message(arbitration_id=frame_id, data=data, is_extended_id=False, is_fd=True,
                           bitrate_switch=self.bitrate_switch)
         try:
@@ -250,6 +267,23 @@ class CanTransport(Transport):
             # go on; lockstep recovers (the gateway asks again), periodic sends again next tick.
             self.link.send_errors += 1
             return False
+        return True
+
+    def _put_classic(self, frame_id: int, data: bytes) -> bool:
+        """One FD frame as its classic pieces (can_classic.py); a piece that cannot go ends the frame there."""
+        can = self._can
+        kind = next(k for k, lay in self._layouts.items() if lay.frame_id == frame_id)
+        if len(data) != 64:  # only a fault injector makes these; classic CAN cannot carry them
+            self.link.send_errors += 1
+            return False
+        for piece, chunk in split(kind, data):
+            msg = can.Message(arbitration_id=piece_id(self.node_id, kind, piece), data=chunk, is_extended_id=False,
+                              is_fd=False)
+            try:
+                self._bus.send(msg, timeout=0.05)
+            except can.CanError:
+                self.link.send_errors += 1
+                return False
         return True
 
     # -- receiving ---------------------------------------------------------------------------
@@ -311,6 +345,14 @@ class CanTransport(Transport):
             msg = self._bus.recv(timeout=remaining)
             if msg is None:
                 return None
+            if not self.fd:
+                got = self._classic_frame(msg)
+                if got is None:
+                    continue
+                if self.tap is None:
+                    return got
+                self._ready.extend((got[0], d) for d in self.tap.incoming(*got))
+                continue
             kind = self._kind_of_id.get(msg.arbitration_id)
             if kind is None or msg.is_error_frame or msg.is_remote_frame or msg.is_extended_id:
                 continue  # someone else's traffic (virtual buses do not filter by ID)
@@ -322,6 +364,20 @@ class CanTransport(Transport):
             if self.tap is None:
                 return kind, data
             self._ready.extend((kind, d) for d in self.tap.incoming(kind, data))
+
+    def _classic_frame(self, msg) -> tuple[str, bytes] | None:
+        """A classic piece into its kind's assembler: the whole FD frame when its last piece came."""
+        where = self._pieces.get(msg.arbitration_id)
+        if where is None or msg.is_error_frame or msg.is_remote_frame or msg.is_extended_id:
+            return None
+        kind, piece = where
+        asm = self._assemblers[kind]
+        before = asm.incomplete
+        frame = asm.add(piece, bytes(msg.data[:8]) if len(msg.data) == 8 and not msg.is_fd else b"")
+        for _ in range(asm.incomplete - before):  # a frame that lost pieces, or a piece out of one
+            self.counters.received += 1
+            self.counters.reject("incomplete_frame")
+        return None if frame is None else (kind, frame)
 
     def _decode_sample(self, kind: str, frame_id: int, data: bytes) -> Sample | None:
         counter, count, version, flags, seq, stream, t = _HEAD.unpack_from(data)

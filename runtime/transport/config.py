@@ -24,7 +24,11 @@ from neuroctl.runtime.yamlconf import _MISSING, Section
 
 KINDS = ("zenoh", "can")
 ZENOH_KEYS = ("kind", "prefix", "mode", "listen", "connect", "multicast_scouting", "zenoh_config", "auth")
-CAN_KEYS = ("kind", "interface", "channel", "node_id", "bitrate", "data_bitrate", "bitrate_switch", "auth")
+CAN_KEYS = ("kind", "interface", "channel", "node_id", "bitrate", "data_bitrate", "bitrate_switch", "auth", "fd",
+            "options")
+DEFAULT_CAN_INTERFACE, DEFAULT_CAN_CHANNEL = "socketcan", "can0"  # where neither we nor python-can are told
+# Keys of the CAN section that python-can's own configuration (can.ini, CAN_* variables) may supply.
+CAN_BUS_KEYS = ("interface", "channel", "bitrate", "data_bitrate", "fd")
 ZENOH_MODES = ("peer", "client")
 # <protocol>/<address>[#config]: tcp/127.0.0.1:7447, udp/[::1]:7447, tls/host:7447, unixsock-stream/path
 _ENDPOINT = re.compile(r"^[a-z][a-z0-9-]*/\S+$")
@@ -130,13 +134,8 @@ def _endpoints(section: Section, name: str) -> list[str] | None:
 
 
 def _can(section: Section, role: str, n_u: int, n_y: int, extra: dict) -> Transport:
-    from neuroctl.runtime.transport.can_transport import (
-        INTERFACES,
-        MAX_NODE_ID,
-        MAX_VALUES,
-        MAX_VALUES_KEYED,
-        CanTransport,
-    )
+    from neuroctl.runtime.transport.can_classic import CLASSIC_MAX_NODE_ID
+    from neuroctl.runtime.transport.can_transport import MAX_NODE_ID, MAX_VALUES, MAX_VALUES_KEYED, CanTransport
 
     section.unknown_keys(CAN_KEYS + ("type",))
     capacity = MAX_VALUES if extra["key"] is None else MAX_VALUES_KEYED
@@ -145,18 +144,61 @@ def _can(section: Section, role: str, n_u: int, n_y: int, extra: dict) -> Transp
         keyed = " with a link key (the MAC takes two values' room)" if extra["key"] else ""
         raise section.error(name, "can", f"a loop of at most {capacity} inputs and outputs for CAN{keyed} "
                                          f"(this model has n_u={n_u}, n_y={n_y}); use kind: zenoh")
-    interface = section.get_str("interface", "socketcan", choices=INTERFACES)
-    channel = section.get_str("channel", "can0")
-    if not channel:
-        raise section.error("channel", channel, "a CAN channel name such as can0")
+    bus = _python_can_config(section)
+    fd = bool(bus.get("fd", True))
     node_id = section.get_int("node_id", 0, min=0)
-    if node_id > MAX_NODE_ID:
-        raise section.error("node_id", node_id, f"an integer 0..{MAX_NODE_ID}")
-    bitrate = _optional_rate(section, "bitrate")
-    data_bitrate = _optional_rate(section, "data_bitrate")
+    max_node = MAX_NODE_ID if fd else CLASSIC_MAX_NODE_ID
+    if node_id > max_node:
+        raise section.error("node_id", node_id, f"an integer 0..{max_node}" + ("" if fd else " on classic CAN"))
     brs = section.get_bool("bitrate_switch", True)
-    return CanTransport(role, n_u, n_y, interface=interface, channel=channel, node_id=node_id,
-                        bitrate=bitrate, data_bitrate=data_bitrate, bitrate_switch=brs, **extra)
+    return CanTransport(role, n_u, n_y, interface=bus["interface"], channel=bus.get("channel"), node_id=node_id,
+                        bitrate=bus.get("bitrate"), data_bitrate=bus.get("data_bitrate"), bitrate_switch=brs,
+                        fd=fd, bus_options=bus["options"], **extra)
+
+
+def _python_can_config(section: Section) -> dict:
+    """interface, channel, bitrate, data_bitrate, fd from the section, the rest from python-can's sources.
+
+    A key the deploy file leaves out is looked up where python-can looks (``can.util.load_config``:
+    can.rc, the CAN_INTERFACE / CAN_CHANNEL / CAN_BITRATE variables, ~/.canrc, /etc/can.conf);
+    where none names an interface, socketcan on can0.
+    ``options`` is a mapping passed to ``can.Bus`` as further keywords (pcan's timing, gs_usb's
+    serial, ...).  python-can is imported here, not at module level, so a Zenoh device needs none.
+    """
+    import can
+
+    given: dict = {}
+    if section.has("interface"):
+        given["interface"] = section.get_str("interface")
+    if section.has("channel"):
+        channel = section.raw("channel")
+        if isinstance(channel, bool) or not isinstance(channel, (str, int)) or channel == "":
+            raise section.error("channel", channel, "a CAN channel such as can0, PCAN_USBBUS1 or 0")
+        given["channel"] = channel
+    for name in ("bitrate", "data_bitrate"):
+        rate = _optional_rate(section, name)
+        if rate is not None:
+            given[name] = rate
+    if section.has("fd"):
+        given["fd"] = section.get_bool("fd")
+    options = section.raw("options", {})
+    if not isinstance(options, dict) or not all(isinstance(k, str) for k in options):
+        raise section.error("options", options, "a mapping of further python-can keywords (can.Bus(**options))")
+    clash = sorted(set(options) & set(CAN_BUS_KEYS + ("can_filters", "receive_own_messages")))
+    if clash:
+        raise section.error(f"options.{clash[0]}", options[clash[0]], f"no '{clash[0]}' here: it is a key of its "
+                            "own in the CAN section (or set by neuroctl)")
+    try:
+        bus = can.util.load_config(config=given)
+    except can.CanInterfaceNotImplementedError:
+        bus = {}  # python-can says so both for an unknown name and for none found anywhere
+        if "interface" in given:
+            raise section.error("interface", given["interface"], "a python-can interface: "
+                                + ", ".join(sorted(can.VALID_INTERFACES))) from None
+    if not bus.get("interface"):  # nothing anywhere: a Linux device's usual bus
+        bus = {**bus, "interface": DEFAULT_CAN_INTERFACE, "channel": bus.get("channel") or DEFAULT_CAN_CHANNEL}
+    return {**{k: bus.get(k) for k in CAN_BUS_KEYS if bus.get(k) is not None}, "interface": bus["interface"],
+            "options": dict(options)}
 
 
 def _optional_rate(section: Section, name: str) -> int | None:
