@@ -109,7 +109,8 @@ def main(args: argparse.Namespace) -> int:
         print(f"  fallback   {cfg.fallback.mode}, stale after {cfg.fallback.stale_timeout_s} s")
         print(f"  timing     {cfg.timing.mode}, time_scale {cfg.timing.time_scale}, "
               f"max_steps {cfg.timing.max_steps}")
-        print(f"  transport  {type(transport).__name__} (not opened)")
+        describe = getattr(transport, "describe", None)
+        print(f"  transport  {describe() if describe else type(transport).__name__} (not opened)")
         for line in unchecked:
             print(f"  not checked: {line}")
         return 0

@@ -164,6 +164,12 @@ class CanTransport(Transport):
         self._layouts: dict[str, _Layout] = {}
         self._kind_of_id: dict[int, str] = {}
 
+    def describe(self) -> str:
+        """One line for ``run --check``: profile, interface, channel, node."""
+        rate = f", {self.bitrate} bit/s" if self.bitrate else ""
+        return (f"CAN {'FD' if self.fd else 'classic (8-byte frames)'} on {self.interface}:{self.channel}{rate}, "
+                f"node {self.node_id}")
+
     def frame_id(self, kind: str) -> int:
         """The CAN ID of ``kind`` ("y", "u", "setpoint" or "status") for this node."""
         return self._layouts[kind].frame_id
