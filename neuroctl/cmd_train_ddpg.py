@@ -30,8 +30,10 @@ trainer.ddpg.DDPGConfig, listed by an unknown key's error).  VALUE is read by th
                    n outputs: n values each, --set eval_setpoints='[[1,1],[2.5,2]]'
 A value of the wrong shape for the plant is refused in one line, before training starts.
 
-Beside the model: NAME.train.jsonl (one line per episode and per evaluation) and
-NAME.learning_curve.png (total reward per episode, worst OE of the evaluations).
+Beside the model: NAME.train.jsonl (one line per episode and per evaluation),
+NAME.learning_curve.png (total reward per episode, worst OE of the evaluations, the final and the
+exported one marked) and NAME.ckpt.pt (the whole training state, written at every evaluation and
+on Ctrl-C, which ends the run with the best actor so far exported; --resume goes on from it).
 
 examples:
   neuroctl train ddpg --plant my_plant.yaml --out out/my_plant_ddpg.onnx
@@ -39,6 +41,7 @@ examples:
   neuroctl train ddpg --plant siso --preset siso --seed 0 --out exported_models/siso_ddpg.onnx
   neuroctl train ddpg --plant distillation --preset distillation --out exported_models/distillation_ddpg.onnx
   neuroctl train ddpg --plant siso --steps 2000 --set ou_sigma_final=0.1 --set invert=full --out out/x.onnx
+  neuroctl train ddpg --plant siso --seed 0 --out out/siso.onnx --resume      # after a Ctrl-C
   neuroctl eval --plant siso --model out/siso_ddpg.onnx --setpoint 0.5 5 9.5 --json
 """
 
