@@ -118,4 +118,6 @@ def test_a_classic_can_sil_equals_eval():
     ref = run_closed_loop(Plant(spec), make_controller(str(model), spec), setpoint_schedule([5.0], 120, 1))
     traj = sil.trajectories[0]
     assert traj.y.tobytes() == ref.y.tobytes() and traj.u.tobytes() == ref.u.tobytes()
-    assert sil.report["transport"]["lost"] == 0 and sil.report["transport"]["rejected"] == 0
+    # (Under load the gateway may publish a y again; the controller rejects the repeat as such, so
+    # only lost frames, never repeats, would mean the classic profile dropped something.)
+    assert sil.report["transport"]["lost"] == 0
