@@ -24,6 +24,7 @@ COMMANDS = [
     ("eval", "neuroctl.cmd_eval"),
     ("sil", "neuroctl.cmd_sil"),
     ("sim", "neuroctl.cmd_sim"),
+    ("certify", "neuroctl.cmd_certify"),
     ("run", "neuroctl.cmd_run"),
     ("setpoint", "neuroctl.cmd_setpoint"),
     ("keygen", "neuroctl.cmd_keygen"),
@@ -43,7 +44,8 @@ typical workflow:
       --out exported_models/paper_machine_lstmsnn.onnx
   neuroctl eval --plant paper_machine --model exported_models/paper_machine_lstmsnn.onnx --setpoint 2 5 10
   neuroctl sil --plant siso --model exported_models/siso_ddpg.onnx --transport zenoh --setpoint 5
-  neuroctl run --config deploy.yaml                    the edge runtime
+  neuroctl certify --plant siso --model exported_models/siso_ddpg.onnx --workers 2
+  neuroctl run --config deploy.yaml                    the edge runtime (needs the certificate)
   neuroctl monitor --config deploy.yaml                live trends and set points in a browser
 
 'neuroctl COMMAND --help' explains each command.

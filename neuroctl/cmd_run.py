@@ -14,8 +14,10 @@ DESCRIPTION = """\
 Run one learned controller against a plant: read the measurement, run the model, write the input,
 every sample.  Everything is described by a deploy file and checked before anything starts (the
 model's sha256 and signature, its ONNX graph against its manifest, the plant, the sample time);
---check stops after that, and says what it could not check.  Ctrl-C or SIGTERM stop it
-cleanly; the final status record is printed as JSON.
+--check stops after that, and says what it could not check.  A model runs only with a passing
+certificate for its plant beside it (NAME.certificate.json, from 'neuroctl certify';
+docs/certify.md), unless the deploy file says certify.required: false, which is logged at every
+start.  Ctrl-C or SIGTERM stop it cleanly; the final status record is printed as JSON.
 
 example deploy file (docs/deploy.md explains every key; examples/deploy_siso_*.yaml):
 
@@ -57,6 +59,7 @@ sections:
   timing     periodic (wall clock) or lockstep (deterministic SIL), ts, time_scale, max_steps
   initial_u  the actuator's input at start-up (the first rate limit starts from it)
   status     how often the status record (mode, counters, jitter, step time) is published
+  certify    required: true (default) refuses a model without a passing certificate for the plant
 
 examples:
   neuroctl run --config deploy.yaml --check      validate everything, start nothing
@@ -111,6 +114,7 @@ def main(args: argparse.Namespace) -> int:
               f"max_steps {cfg.timing.max_steps}")
         describe = getattr(transport, "describe", None)
         print(f"  transport  {describe() if describe else type(transport).__name__} (not opened)")
+        print(f"  certify    {_certify_line(cfg)}")
         for line in unchecked:
             print(f"  not checked: {line}")
         return 0
@@ -152,3 +156,13 @@ def _unchecked(cfg) -> list[str]:
     if cfg.trust is None:
         out.append("trust: who made the model and that its manifest was not edited (add trust.public_keys)")
     return out
+
+
+def _certify_line(cfg) -> str:
+    cert = cfg.certify.certificate
+    if not cfg.certify.required:
+        return "NOT REQUIRED (certify.required: false): this model runs without a certificate check"
+    if cert is None:
+        return "not checked: no plant, and a certificate is only valid for one plant"
+    return (f"passed {cert.n_scenarios}/{cert.n_scenarios} scenarios on plant '{cert.plant_name}' "
+            f"({cert.path.name}{', signed' if cert.signed else ''}; model, manifest and plant sha256 match)")

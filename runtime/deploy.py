@@ -13,6 +13,7 @@ Reference: docs/deploy.md; commented examples: examples/deploy_siso_*.yaml.  In 
              sched_fifo_priority, cpu_affinity, lock_memory}   # the last three: runtime/realtime.py
     initial_u: [...]               # the input applied when the controller starts
     status: {period_s}
+    certify: {required: true}      # refuse a model without a passing certificate for this plant
 
 Times are process seconds (the plant's clock): the loop waits ``time_scale`` wall seconds per
 process second, so ``time_scale: 0.001`` runs a 1 s plant at 1 ms per sample in a test.
@@ -33,6 +34,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
+from neuroctl.runtime.certificate import Certificate, check_certificate, verify_certificate
 from neuroctl.runtime.controller import FALLBACK_MODES, FallbackPolicy
 from neuroctl.runtime.limits import Limits, bounds_problem, looser_problems
 from neuroctl.runtime.manifest import (
@@ -51,7 +53,7 @@ if TYPE_CHECKING:
     from neuroctl.runtime.transport.base import Transport
 
 TOP_KEYS = ("model", "plant", "trust", "transport", "bounds", "setpoint", "fallback", "timing", "initial_u",
-            "status")
+            "status", "certify")
 TIMING_MODES = ("periodic", "lockstep")
 _TS_TOL = 1e-9
 STALE_SAMPLES = 3  # default stale timeout: three samples without a measurement
@@ -121,6 +123,14 @@ class TrustConfig:
 
 
 @dataclass(frozen=True)
+class CertifyConfig:
+    """``certify.required`` (default true): the model must have a passing certificate for the plant."""
+
+    required: bool = True
+    certificate: Certificate | None = None   # the one checked, when required
+
+
+@dataclass(frozen=True)
 class DeployConfig:
     path: Path
     model_path: Path
@@ -134,6 +144,7 @@ class DeployConfig:
     initial_u: np.ndarray
     status: StatusConfig
     trust: TrustConfig | None = None
+    certify: CertifyConfig = CertifyConfig()
 
     @property
     def verify_blob(self):
@@ -212,10 +223,12 @@ def parse_deploy(data: dict, path: str | Path, *, verify_model: bool = True,
     if verify_model:
         # sha256, signature, opset, tensor names, dtype, shapes, a trial run
         open_verified_session(manifest, verify_blob=None if trust is None else trust.verify)
+    certify = _certify(top, model_path, manifest, plant, trust, require_plant)
 
     return DeployConfig(
         path=path, model_path=model_path, manifest=manifest, plant=plant, transport=transport, limits=limits,
         setpoint=setpoint, fallback=fallback, timing=timing, initial_u=initial_u, status=status_cfg, trust=trust,
+        certify=certify,
     )
 
 
@@ -256,6 +269,29 @@ def _plant(top: Section, base: Path) -> PlantSpec | None:
     from neuroctl.runtime.plant_spec import load_plant_spec
 
     return load_plant_spec(top.get_str("plant"), base=base, file=top.file, key="plant")
+
+
+def _certify(top: Section, model_path: Path, manifest: Manifest, plant: PlantSpec | None,
+             trust: TrustConfig | None, require_plant: bool) -> CertifyConfig:
+    """The gate: with ``certify.required`` (the default) a passing certificate for this plant, or an error.
+
+    With ``trust`` the certificate must also be signed by one of the keys the deploy file trusts.
+    """
+    sec = top.section("certify", {})
+    sec.unknown_keys(("required",))
+    required = sec.get_bool("required", True)
+    if not required:
+        return CertifyConfig(required=False)
+    if plant is None or not plant.source:
+        if not require_plant:  # run --check without a plant: listed as not checked
+            return CertifyConfig(required=True)
+        raise top.error("plant", top.raw("plant", None),
+                        "the plant the model's certificate was made for (certify.required is true; "
+                        "a certificate is only valid for one plant description)")
+    cert = check_certificate(model_path, manifest.path, plant.source, plant.name, str(top.raw("plant")))
+    if trust is not None:
+        verify_certificate(cert, list(trust.public_keys))
+    return CertifyConfig(required=True, certificate=cert)
 
 
 def _bounds(top: Section, manifest: Manifest) -> Limits:

@@ -60,6 +60,7 @@ the end; all plain JSON types):
 
 from __future__ import annotations
 
+import logging
 import math
 import threading
 import time
@@ -74,6 +75,8 @@ from neuroctl.runtime.fallback import NO_MEASUREMENT, NO_SETPOINT, STALE
 
 if TYPE_CHECKING:
     from neuroctl.runtime.transport.base import Sample, Transport
+
+log = logging.getLogger("neuroctl.runtime.loop")
 
 STATUS_FORMAT = "neuroctl.status/1"
 JITTER_BINS_US = 10_000  # 1 us bins up to 10 ms (the last bin holds everything later): percentiles in O(1) memory
@@ -171,6 +174,10 @@ class ControlLoop:
         def stopping() -> bool:
             return self._stop.is_set() or (external is not None and external.is_set())
 
+        if not self.cfg.certify.required:
+            # Allowed (SIL, bench work), but never silently: every start says so.
+            log.warning("%s: certify.required is false: model %s runs without a certificate check",
+                        self.cfg.path, self.cfg.model_path)
         t = self.cfg.timing
         self.realtime = realtime.apply(t.sched_fifo_priority, t.cpu_affinity, t.lock_memory)
         self.core.reset(self.cfg.initial_u)

@@ -145,6 +145,10 @@ def _deploy_data(model, plant_arg: str, spec, setpoint: list[float], initial_u: 
         "timing": {"mode": "lockstep", "ts": spec.ts},
         "initial_u": list(initial_u),
         "status": {"period_s": 0},
+        # SIL is how a model is tested before it is certified (neuroctl certify runs its SIL sample
+        # through here), so the runtime it starts does not ask for a certificate; it logs that it
+        # runs without one.
+        "certify": {"required": False},
     }
     if link.stall:
         data["timing"]["time_scale"] = STALL_PACE_S / spec.ts

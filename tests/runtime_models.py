@@ -115,6 +115,8 @@ def deploy_data(model: Path, **sections) -> dict:
         "timing": {"mode": "lockstep", "ts": 1.0, "time_scale": 0.01},
         "initial_u": [0.0],
         "status": {"period_s": 0},
+        # Freshly made test models have no certificate; tests of the gate pass certify explicitly.
+        "certify": {"required": False},
     }
     for key, value in sections.items():
         if value is None:

@@ -140,6 +140,7 @@ def test_the_shipped_examples_are_valid_deploy_files(tmp_path: Path, model: Path
     data["model"] = str(model)  # a test model for the same plant: everything else as shipped
     sign_model(model, ROOT / "examples/keys/neuroctl-demo.key")
     data["trust"]["public_keys"] = [str(ROOT / "examples" / k) for k in data["trust"]["public_keys"]]
+    data["certify"] = {"required": False}  # ... except the gate: a test model has no certificate
     path = tmp_path / example
     path.write_text(yaml.safe_dump(data))
     cfg = load_deploy(path)
