@@ -14,7 +14,7 @@ DEMO_VENV := .venv-demo
 RUNTIME_VENV := .venv-runtime
 PIP_FLAGS ?= --disable-pip-version-check -q
 
-.PHONY: demo test lint bench models-imitation models-ddpg models-metadata sign-models check-runtime-only check-wheel clean
+.PHONY: demo test lint bench models-imitation models-ddpg models-metadata sign-models certificates check-runtime-only check-wheel clean
 
 demo: $(DEMO_VENV)/.installed
 	@mkdir -p out
@@ -71,6 +71,11 @@ models-metadata: $(DEV_VENV)/.installed
 # Re-sign the shipped models with the demo key (examples/keys/README.md) after changing any of them.
 sign-models: $(DEMO_VENV)/.installed
 	NEUROCTL=$(CURDIR)/$(DEMO_VENV)/bin/neuroctl bash exported_models/sign_shipped.sh
+
+# The shipped models' certificates (the runtime's gate needs them); re-run after any change to a
+# shipped ONNX file, manifest or plant description.  Reports land in out/certify/NAME/.
+certificates: $(DEV_VENV)/.installed
+	PATH=$(CURDIR)/$(DEV_VENV)/bin:$$PATH bash exported_models/certify_shipped.sh
 
 $(DEV_VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(DEV_VENV)

@@ -130,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
         extra = {"torch": "train", "osqp": "train", "gymnasium": "train", "scipy": "sim", "control": "sim",
                  "onnxruntime": "runtime", "zenoh": "runtime", "can": "runtime", "cantools": "runtime",
                  "matplotlib": "sim", "tqdm": "train", "cryptography": "runtime",
-                 "aiohttp": "monitor"}.get((exc.name or "").split(".")[0])
+                 "aiohttp": "monitor", "ray": "cluster"}.get((exc.name or "").split(".")[0])
         if extra is None:
             raise
         print(f"neuroctl {args.command}: error: this command needs '{exc.name}', which is not installed; "

@@ -29,7 +29,7 @@ set-point change, settling time, 0 bound violations, fallback only where a fault
 
 The certificate records the scenarios and criteria, every scenario's figures, the sha256 of the
 model, its manifest and the plant file, and this tool's version; it is signed where model-signing
-keys exist.  Each scenario has its own seed (from --seed and its name), so the figures are the
+keys exist (--signing-key).  Each scenario has its own seed (from --seed and its name), so the figures are the
 same with any --workers and with --ray.
 
 examples:
@@ -58,6 +58,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=None, help="base seed (default: the scenarios file's, else 0)")
     p.add_argument("--certificate", metavar="PATH", default=None,
                    help="where to write the certificate (default: NAME.certificate.json beside the model)")
+    p.add_argument("--signing-key", metavar="KEY", default=None,
+                   help="sign the certificate with this Ed25519 key (neuroctl keygen --signing); "
+                        "default: $NEUROCTL_SIGNING_KEY if set, else unsigned")
     p.add_argument("--report", metavar="DIR", default=None,
                    help="write a Markdown report with plots (worst scenario first) into DIR")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
@@ -65,6 +68,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     import json
+    import os
     import shlex
     import sys
     import time
@@ -97,6 +101,11 @@ def main(args: argparse.Namespace) -> int:
     job = engine.Job(str(model), str(plant_file), stale)
     if args.ray is not None:
         _need_ray()
+    key = args.signing_key or os.environ.get("NEUROCTL_SIGNING_KEY")
+    if key:  # a bad key is found before the matrix runs, not after
+        from neuroctl.runtime.trust import load_private_key
+
+        load_private_key(key)
 
     bar = _progress(len(scenarios), f"certify {manifest.name} on {spec.name}")
     t0 = time.perf_counter()
@@ -112,6 +121,10 @@ def main(args: argparse.Namespace) -> int:
                     "criteria": settings.criteria, "kinds": settings.kinds, "matrix": vars(plan)}
     cert = engine.make_certificate(model=model, plant_file=plant_file, plant_name=spec.name, scenarios=scenarios,
                                    results=results, settings=settings_rec, command=command)
+    if key:
+        from neuroctl.runtime.certificate import sign_certificate
+
+        cert = sign_certificate(cert, key)
     cert_path = Path(args.certificate) if args.certificate else certificate_path_for(model)
     engine.write_certificate(cert, cert_path)
     report_path = None

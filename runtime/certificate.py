@@ -126,3 +126,46 @@ def check_certificate(model_path: str | Path, manifest_path: str | Path, plant_p
                           f"a passing certificate: {len(cert.failing)} of {cert.n_scenarios} scenarios failed "
                           f"({shown}); this model may not drive plant '{cert.plant_name}'")
     return cert
+
+
+# --- signatures (runtime/trust.py's keys; the certificate carries its own signature) ------------
+
+CERTIFICATE_DOMAIN = b"neuroctl.certificate/1\n"   # never valid as a model signature, nor the reverse
+
+
+def sign_certificate(data: dict[str, Any], key_path: str | Path, signer: str = "") -> dict[str, Any]:
+    """``data`` with a ``signature`` over everything else in it (Ed25519, the model-signing key)."""
+    import base64
+
+    from neuroctl.runtime.trust import SIGNATURE_FORMAT, key_id, load_private_key, sign_bytes
+
+    key = load_private_key(key_path)
+    sig = sign_bytes(key, CERTIFICATE_DOMAIN, canonical_bytes(data))
+    return {**data, SIGNATURE_KEY: {"format": SIGNATURE_FORMAT, "algorithm": "ed25519",
+                                    "key_id": key_id(key.public_key()), "signer": signer or Path(key_path).stem,
+                                    "signature": base64.b64encode(sig).decode("ascii")}}
+
+
+def verify_certificate(cert: Certificate, public_keys: list) -> str:
+    """The signer's key id, if a trusted key signed this certificate as it is; else ``ConfigError``."""
+    import base64
+
+    from neuroctl.runtime.trust import key_id, verify_bytes
+
+    sig = cert.data.get(SIGNATURE_KEY)
+    trusted = [key_id(k) for k in public_keys]
+    if not isinstance(sig, dict):
+        raise ConfigError(cert.path, SIGNATURE_KEY, _MISSING,
+                          f"a signature by a trusted key ({', '.join(trusted)}): the deploy file trusts only "
+                          "signed certificates (neuroctl certify --signing-key KEY)")
+    kid = sig.get("key_id")
+    if kid not in trusted:
+        raise ConfigError(cert.path, "signature.key_id", kid, f"a key the deploy file trusts ({', '.join(trusted)})")
+    try:
+        raw = base64.b64decode(str(sig.get("signature", "")), validate=True)
+    except ValueError:
+        raw = b""
+    if len(raw) != 64 or not verify_bytes(public_keys, kid, CERTIFICATE_DOMAIN, canonical_bytes(cert.data), raw):
+        raise ConfigError(cert.path, "signature.signature", str(sig.get("signature"))[:16] + "...",
+                          "a valid signature of this certificate (it was changed after signing)")
+    return kid

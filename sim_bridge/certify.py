@@ -142,11 +142,17 @@ def figures(sc: Scenario, spec, yt: np.ndarray, us: np.ndarray, sp: np.ndarray, 
     tail = slice(-OE_TAIL, None)
     oe = np.mean(np.abs(err[tail]), axis=0)
     final_sp = sp[-1]
-    change = final_sp - np.asarray(sc.y0)
-    moved = np.abs(change) >= 0.01 * span
-    over = [float(max(0.0, np.max(np.sign(d) * (yt[:, i] - final_sp[i]))) / abs(d)) if moved[i] else None
-            for i, d in enumerate(change)]
-    over_vals = [v for v in over if v is not None]
+    # Overshoot: the largest excursion of any output beyond its final set point, per unit of the
+    # largest move (each output in units of its span), so an output that hardly moves (MIMO
+    # interaction) is not judged against its own tiny change.
+    move = np.abs(final_sp - np.asarray(sc.y0)) / span
+    overshoot = None
+    if move.max() >= 0.01:
+        direction = np.where(final_sp >= np.asarray(sc.y0), 1.0, -1.0)
+        dev = yt - final_sp
+        # An output that does not move overshoots in either direction.
+        beyond = np.where(move >= 0.01, np.max(direction * dev, axis=0), np.max(np.abs(dev), axis=0)) / span
+        overshoot = float(max(0.0, beyond.max()) / move.max())
     settle_from = sc.ramp
     final_y = yt[tail].mean(axis=0)
     outside = np.any(np.abs(yt[settle_from:] - final_y) > sc.criteria.settling_band * span, axis=1)
@@ -156,7 +162,7 @@ def figures(sc: Scenario, spec, yt: np.ndarray, us: np.ndarray, sp: np.ndarray, 
         "oe": oe.tolist(),
         "oe_frac": float(np.max(oe / span)),
         "mse": np.mean(err**2, axis=0).tolist(),
-        "overshoot": float(max(over_vals)) if over_vals else None,
+        "overshoot": overshoot,
         "settling": settling,
         "bound_violations": count_bound_violations(us, u_rest, spec.u_min, spec.u_max, spec.du_max),
         "u_min": us.min(axis=0).tolist(),
@@ -332,7 +338,7 @@ def _run_ray(scenarios: list[Scenario], job: Job, address: str, workers: int, ta
         init["num_cpus"] = workers if workers > 1 else os.cpu_count()
     else:
         init["address"] = address
-    ray.init(**init)
+    _ray_init(ray, init)
     try:
         bundle = ray.put(_bundle(job))
         remote = ray.remote(num_cpus=1)(_ray_batch)
@@ -342,6 +348,23 @@ def _run_ray(scenarios: list[Scenario], job: Job, address: str, workers: int, ta
             take(ray.get(done[0]))
     finally:
         ray.shutdown()
+
+
+RAY_START_ATTEMPTS = 3
+
+
+def _ray_init(ray, init: dict[str, Any]) -> None:
+    """``ray.init``, tried again when a local node is slow to start (Ray waits 30 s for its raylet)."""
+    from neuroctl.runtime.yamlconf import UserError
+
+    for attempt in range(1, RAY_START_ATTEMPTS + 1):
+        try:
+            ray.init(**init)
+            return
+        except Exception as exc:  # noqa: BLE001 - Ray raises a bare Exception for a slow start
+            ray.shutdown()
+            if "timed out during startup" not in str(exc) or attempt == RAY_START_ATTEMPTS:
+                raise UserError(f"Ray did not start ({init.get('address', 'local')}): {str(exc)[:200]}") from None
 
 
 def _bundle(job: Job) -> dict[str, Any]:

@@ -190,23 +190,32 @@ def with_dead_time(spec: PlantSpec, delta: int) -> PlantSpec | None:
     return replace(spec, matrices={**m, "A": a, "B": b, "C": c, "D": np.zeros((c.shape[0], b.shape[1]))})
 
 
-def _steady_inputs(spec: PlantSpec, ys: np.ndarray, gain: np.ndarray) -> np.ndarray:
-    from neuroctl.sim_bridge.plant import Plant
+def _dc_gain(spec: PlantSpec) -> np.ndarray:
+    """The nominal steady-state gain K (n_y x n_u), once per plant description."""
+    from neuroctl.sim_bridge.plant import discrete_model
 
-    probe = Plant(spec, gain_scale=gain, output_variance=0.0, input_variance=0.0)
-    return probe.steady_input(ys)
+    key = (spec.name, spec.source, id(spec))
+    if key not in _DC_GAINS:
+        a, b, c = discrete_model(spec)
+        _DC_GAINS[key] = c @ np.linalg.solve(np.eye(a.shape[0]) - a, b)
+    return _DC_GAINS[key]
+
+
+_DC_GAINS: dict[tuple, np.ndarray] = {}
 
 
 def _feasible(spec: PlantSpec, ys: np.ndarray, gains: list[np.ndarray]) -> np.ndarray:
-    """Which outputs the plant can hold inside its input bounds (with a margin), under every gain."""
+    """Which outputs the plant can hold inside its input bounds (with a margin), under every gain.
+
+    The steady input is Plant.steady_input's: least squares on the gain-scaled DC gain; an output
+    that least squares cannot reach exactly (a non-square plant) is not feasible either.
+    """
     margin = INPUT_MARGIN * (spec.u_max - spec.u_min)
     ok = np.ones(len(ys), bool)
     for g in gains:
-        u = _steady_inputs(spec, ys, g)
-        from neuroctl.sim_bridge.plant import Plant
-
-        k = Plant(spec, gain_scale=g, output_variance=0.0, input_variance=0.0).dc_gain()
-        exact = np.allclose(u @ k.T, ys, atol=1e-6 * (1 + np.abs(ys).max()))
+        k = _dc_gain(spec) * g
+        u = np.linalg.lstsq(k, ys.T, rcond=None)[0].T
+        exact = np.all(np.abs(u @ k.T - ys) <= 1e-6 * (1 + np.abs(ys).max()), axis=1)
         ok &= np.all((u >= spec.u_min + margin) & (u <= spec.u_max - margin), axis=1) & exact
     return ok
 
