@@ -52,3 +52,9 @@ initial_u: [0.0]
 
 status:
   period_s: 1.0
+
+# The gate: the model needs a passing certificate for this plant beside it
+# (siso_ddpg.certificate.json, from 'neuroctl certify'; docs/certify.md).  This is the default;
+# 'required: false' runs without one and says so at every start.
+certify:
+  required: true

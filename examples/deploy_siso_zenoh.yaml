@@ -62,3 +62,9 @@ initial_u: [0.0]
 
 status:
   period_s: 5.0                    # publish a status record every 5 s (0: only at the end)
+
+# The gate: the model needs a passing certificate for this plant beside it
+# (siso_ddpg.certificate.json, from 'neuroctl certify'; docs/certify.md).  This is the default;
+# 'required: false' runs without one and says so at every start.
+certify:
+  required: true
