@@ -28,9 +28,9 @@ Pass criteria (defaults in docs/certify.md; a --scenarios file overrides them): 
 set-point change, settling time, 0 bound violations, fallback only where a fault explains it.
 
 The certificate records the scenarios and criteria, every scenario's figures, the sha256 of the
-model, its manifest and the plant file, and this tool's version; it is signed where model-signing
-keys exist (--signing-key).  Each scenario has its own seed (from --seed and its name), so the figures are the
-same with any --workers and with --ray.
+model, its manifest and the plant file, and this tool's version; it is signed with a model-signing
+key where one is given (--signing-key, or $NEUROCTL_SIGNING_KEY).  Each scenario has its own seed
+(from --seed and its name), so the figures are the same with any --workers and with --ray.
 
 examples:
   neuroctl certify --plant siso --model exported_models/siso_ddpg.onnx --workers 2

@@ -173,8 +173,10 @@ def _scenario_plot(path: Path, sc, r, spec) -> None:
     f = r.figures
     failed = [c["criterion"] for c in r.checks if not c["ok"]]
     over = "-" if f["overshoot"] is None else f"{100 * f['overshoot']:.1f} %"
+    oe_check = next((c for c in r.checks if c["criterion"] == "oe"), None)
+    oe_lim = f" (limit {_fmt(oe_check['limit'])})" if oe_check else ""
     fig.suptitle(f"{r.name}: {'PASS' if r.passed else 'FAIL (' + ', '.join(failed) + ')'}   "
-                 f"OE {_fmt(f['oe'])}, overshoot {over}, settling {f['settling']} samples, "
+                 f"OE {_fmt(f['oe'])}{oe_lim}, overshoot {over}, settling {f['settling']} samples, "
                  f"violations {f['bound_violations']}, fallback {f['fallback_steps']} samples", fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=100)

@@ -216,3 +216,19 @@ def test_shipped_certificates_hold_and_their_figures_rerun(name: str):
     results = run_matrix([scenario_from_record(e) for e in sample], job)
     for entry, result in zip(sample, results):
         assert result.figures == entry["figures"] and result.passed == entry["passed"], entry["name"]
+
+
+def test_an_uncertified_copy_of_a_shipped_model_is_refused_and_its_certificate_admits_it(tmp_path: Path):
+    shipped = SHIPPED / "siso_ddpg.onnx"
+    if not certificate_path_for(shipped).is_file():
+        pytest.skip("siso_ddpg.certificate.json not made yet (make certificates)")
+    model = rm.copy_model(shipped, tmp_path / "m")
+    data = rm.deploy_data(model, transport=ZENOH)
+    del data["certify"]  # the deploy file's default: required
+    deploy = tmp_path / "deploy.yaml"
+    deploy.write_text(yaml.safe_dump(data))
+    out = check(deploy)
+    assert out.returncode == 2 and "siso_ddpg.certificate.json" in out.stderr, out.stderr
+    shutil.copy(certificate_path_for(shipped), certificate_path_for(model))
+    out = check(deploy)
+    assert out.returncode == 0 and "certify    passed" in out.stdout, out.stderr
