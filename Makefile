@@ -73,7 +73,7 @@ sign-models: $(DEMO_VENV)/.installed
 	NEUROCTL=$(CURDIR)/$(DEMO_VENV)/bin/neuroctl bash exported_models/sign_shipped.sh
 
 # The shipped models' certificates (the runtime's gate needs them); re-run after any change to a
-# shipped ONNX file, manifest or plant description.  Reports land in out/certify/NAME/.
+# shipped ONNX file, manifest or plant description (REPORTS=1: also out/certify/NAME/report.md).
 certificates: $(DEV_VENV)/.installed
 	PATH=$(CURDIR)/$(DEV_VENV)/bin:$$PATH bash exported_models/certify_shipped.sh
 

@@ -5,6 +5,7 @@
 # gate refuses that model.  Signed with the demo signing key the examples trust, where it exists.
 #
 #   bash exported_models/certify_shipped.sh        (or: make certificates)
+#   REPORTS=1 bash exported_models/certify_shipped.sh   also writes out/certify/NAME/report.md
 #
 # Re-run it whenever a shipped ONNX file, manifest or plant description changes: the certificate
 # records their sha256.
@@ -14,13 +15,21 @@ NEUROCTL=${NEUROCTL:-neuroctl}
 KEY=${SIGNING_KEY:-examples/keys/neuroctl-demo.key}
 sign=()
 if [ -f "$KEY" ]; then sign=(--signing-key "$KEY"); fi
-mkdir -p out/certify
+report=()
 for pair in siso:siso_ddpg distillation:distillation_ddpg paper_machine:paper_machine_lstmsnn \
             paper_machine:paper_machine_nn paper_machine:paper_machine_lstm; do
   plant=${pair%%:*}
   model=${pair#*:}
+  if [ -n "${REPORTS:-}" ]; then report=(--report "out/certify/$model"); fi
+  stamp=$(mktemp)
   status=0
   "$NEUROCTL" certify --plant "$plant" --model "exported_models/$model.onnx" --seed 0 --workers "${WORKERS:-2}" \
-    --report "out/certify/$model" "${sign[@]}" || status=$?
-  if [ "$status" -gt 1 ]; then exit "$status"; fi
+    ${report[@]+"${report[@]}"} ${sign[@]+"${sign[@]}"} || status=$?
+  # 1 is a failing certificate only if one was written (a crash exits 1 too)
+  if [ "$status" -gt 1 ] || [ ! "exported_models/$model.certificate.json" -nt "$stamp" ]; then
+    echo "certify_shipped.sh: $model: neuroctl certify failed (exit $status) without writing a certificate" >&2
+    rm -f "$stamp"
+    exit 2
+  fi
+  rm -f "$stamp"
 done

@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from neuroctl.runtime.controller import STALE
+from neuroctl.runtime.fallback import STALE
 from neuroctl.sim_bridge.closed_loop import OE_TAIL, count_bound_violations
 from neuroctl.sim_bridge.scenarios import Scenario, with_dead_time
 
