@@ -223,8 +223,7 @@ def judge(sc: Scenario, spec, fig: dict[str, Any]) -> tuple[bool, list[dict[str,
             check("fallback", fig["fallback_steps"], 0, fig["fallback_steps"] == 0)
     if "sil" in fig:
         s = fig["sil"]
-        check("sil_match", s["max_abs_diff"], SIL_MATCH_TOL, s["max_abs_diff"] is not None
-              and s["max_abs_diff"] <= SIL_MATCH_TOL and s["lost"] == 0 and s["rejected"] == 0)
+        check("sil_match", s["max_abs_diff"], SIL_MATCH_TOL, s["max_abs_diff"] <= SIL_MATCH_TOL)
     passed = all(ch["ok"] for ch in checks)
     ratios = [ch["ratio"] for ch in checks if ch["ratio"] is not None]
     score = max(ratios, default=0.0)
@@ -258,10 +257,11 @@ def _sil(sc: Scenario, job: Job, spec, ys: np.ndarray, us: np.ndarray) -> tuple[
                   input_noise=None if sc.input_variance is None else list(sc.input_variance))
     traj, t = res.trajectories[0], res.report["transport"]
     diff = float(max(np.max(np.abs(traj.u - us)), np.max(np.abs(traj.y - ys))))
-    sil = {"transport": sc.transport, "max_abs_diff": _round(diff), "lost": int(t["lost"]),
-           "rejected": int(t["rejected"])}
-    # Timing depends on the machine's load, so it is reported but not part of the figures.
-    return sil, {"steps_per_s": t["steps_per_s"][0], "republished": int(t["republished"])}
+    # Only the trajectory is a figure: message counts depend on the machine's load (a late reply
+    # makes the bridge publish y[k] again, and the repeat is counted and dropped as designed).
+    extra = {"steps_per_s": t["steps_per_s"][0], "republished": int(t["republished"]), "lost": int(t["lost"]),
+             "rejected": int(t["rejected"])}
+    return {"transport": sc.transport, "max_abs_diff": _round(diff)}, extra
 
 
 def _round(v: float) -> float:

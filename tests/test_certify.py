@@ -148,7 +148,8 @@ def test_sil_scenarios_reproduce_the_core_run_over_can(tmp_path: Path):
     scenarios = [s for s in small_matrix(tmp_path, data) if s.transport == "can"]
     assert len(scenarios) == 1 and scenarios[0].gain is not None
     (r,) = run_matrix(scenarios, Job(str(integral()), str(SISO_YAML), 3.0))
-    assert r.passed and r.figures["sil"] == {"transport": "can", "max_abs_diff": 0.0, "lost": 0, "rejected": 0}
+    assert r.passed and r.figures["sil"] == {"transport": "can", "max_abs_diff": 0.0}
+    assert r.extra["lost"] == 0 and r.extra["steps_per_s"] > 0
 
 
 def test_a_bad_scenarios_file_is_one_line_and_exit_2(tmp_path: Path):
