@@ -140,12 +140,12 @@ def _margins(path: Path, ordered, cert) -> None:
     plt.close(fig)
 
 
-def _zoom(sc, spec) -> tuple[int, int]:
+def _zoom(sc, r) -> tuple[int, int]:
     """The samples worth a close look: around the fault, else the set-point move and its settling."""
     if sc.fault is not None:
         return max(0, sc.fault.start - 10), min(sc.steps, sc.fault.end + 30)
-    settle = sc.criteria.settling_max or 20
-    return 0, min(sc.steps, max(40, sc.ramp + 3 * settle))
+    settle = max(r.figures["settling"], 10)
+    return 0, min(sc.steps, max(40, int(sc.ramp + 2 * settle)))
 
 
 def _scenario_plot(path: Path, sc, r, spec) -> None:
@@ -157,7 +157,7 @@ def _scenario_plot(path: Path, sc, r, spec) -> None:
     rows = n_y + n_u
     fig, axes = plt.subplots(rows, 2, figsize=(11, 2.2 * rows + 0.7), sharex="col", squeeze=False,
                              gridspec_kw={"width_ratios": [1, 1.4]})
-    a, b = _zoom(sc, spec)
+    a, b = _zoom(sc, r)
     for col, (lo_k, hi_k) in enumerate(((a, b), (0, len(t)))):
         view = slice(lo_k, hi_k)
         for i in range(n_y):
