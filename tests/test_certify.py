@@ -103,9 +103,16 @@ def test_link_faults_enter_and_leave_the_fallback_at_the_core(tmp_path: Path):
 
 def test_a_controller_without_feedback_fails_the_gain_mismatch_and_run_refuses_it(tmp_path: Path):
     model = rm.copy_model(feedforward(), tmp_path / "m")
-    out = certify("--plant", "siso", "--model", str(model), "--scenarios", str(scenarios_file(tmp_path)), "--json")
+    report = tmp_path / "report"
+    out = certify("--plant", "siso", "--model", str(model), "--scenarios", str(scenarios_file(tmp_path)), "--json",
+                  "--report", str(report))
     assert out.returncode == 1, out.stderr
     rep = json.loads(out.stdout)
+    # The report: worst first, so the failing scenarios' figures come first; every plot is a PNG.
+    plots = sorted(p.name for p in report.glob("0*.png"))
+    assert len(plots) == 8 and all(name[3:].startswith("gain") for name in plots[:4]), plots
+    text = (report / "report.md").read_text()
+    assert "**FAILED**: 4 of 8" in text and "(margins.png)" in text and plots[0] in text
     failing = {r["name"] for r in rep["scenarios"] if not r["passed"]}
     assert not rep["passed"] and failing == {"gain0.8_sp3", "gain0.8_sp7", "gain1.2_sp3", "gain1.2_sp7"}
     gain = next(r for r in rep["scenarios"] if r["name"] == "gain0.8_sp7")
