@@ -118,11 +118,17 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "_module", None):
         parser.print_help()
         return 2
+    if getattr(args, "log_level", None):
+        from neuroctl.runtime.log import setup_logging
+
+        setup_logging(args.log_level, args.log_format)
     try:
         return int(args._module.main(args) or 0)
     except UserError as exc:
-        print(f"neuroctl {args.command}: error: {exc}", file=sys.stderr)
-        return 2
+        code = getattr(exc, "exit_code", 2)
+        what = "error" if code == 2 else "not ready"
+        print(f"neuroctl {args.command}: {what}: {exc}", file=sys.stderr)
+        return code
     except KeyboardInterrupt:
         print(f"neuroctl {args.command}: interrupted", file=sys.stderr)
         return 130

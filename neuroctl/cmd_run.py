@@ -74,6 +74,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-steps", type=int, default=None, metavar="N",
                    help="stop after N steps (overrides timing.max_steps)")
     p.add_argument("--print-status", action="store_true", help="also print every status record as one JSON line")
+    from neuroctl.runtime.log import add_log_arguments
+
+    add_log_arguments(p)
 
 
 def main(args: argparse.Namespace) -> int:

@@ -74,6 +74,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--plot", metavar="FILE.png", default=None,
                    help="draw every run as 'eval --plot' does (outputs, inputs with bounds, Δu, transient zoom)")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
+    from neuroctl.runtime.log import add_log_arguments
+
+    add_log_arguments(p)
 
 
 def main(args: argparse.Namespace) -> int:

@@ -72,6 +72,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--wait", type=float, default=60.0, metavar="S",
                    help="lockstep: how long to wait for the controller's first input (default 60 s)")
     p.add_argument("--record", default=None, metavar="FILE.npz", help="save the trajectory (y, u, u_rest)")
+    from neuroctl.runtime.log import add_log_arguments
+
+    add_log_arguments(p)
 
 
 def parse_u_limits(text: str, spec):

@@ -226,7 +226,7 @@ def _checked(value, n: int, rejected: dict[str, int], what: str) -> list[float] 
     else:
         try:
             vals = np.asarray(value, dtype=float).ravel().tolist()
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):  # OverflowError: an int beyond a double
             _bump(rejected, f"{what}_type")
             return None
     if len(vals) != n:

@@ -41,8 +41,14 @@ stale period: ``stale: true`` in the status, counted once per period in ``stale_
 periodic mode each tick then calls ``core.fallback(t, STALE)`` (hold or safe input, still
 limited, history still fed); the first tick after a fresh measurement is back on the model, rate
 limited from the held input (bumpless).  Before the first measurement the reason is
-``no_measurement``.  In lockstep mode there is no tick to fill: the stale period is flagged and the
-last input stays applied until the next measurement.
+``no_measurement`` and no input is sent at all (the plant keeps what it holds).  In lockstep mode
+there is no tick to fill: the stale period is flagged and the last input stays applied until the
+next measurement.
+
+Bumpless (re)start: the first accepted measurement's ``u_applied`` (the plant gateway's readback
+of the input it really applies, docs/protocol.md) becomes u[k-1] and the first row of the
+history, so the first move is rate-limited from what the actuator holds.  Without a readback
+the loop logs so and starts from ``initial_u``.
 
 Status record (``transport.send_status``, every ``status.period_s`` process seconds and once at
 the end; all plain JSON types):
@@ -72,6 +78,8 @@ from neuroctl.runtime import realtime
 from neuroctl.runtime.controller import ControllerCore
 from neuroctl.runtime.deploy import DeployConfig, SetpointLimits, make_transport
 from neuroctl.runtime.fallback import NO_MEASUREMENT, NO_SETPOINT, STALE
+from neuroctl.runtime.log import event
+from neuroctl.runtime.notify import Notifier
 
 if TYPE_CHECKING:
     from neuroctl.runtime.transport.base import Sample, Transport
@@ -81,10 +89,12 @@ log = logging.getLogger("neuroctl.runtime.loop")
 STATUS_FORMAT = "neuroctl.status/1"
 JITTER_BINS_US = 10_000  # 1 us bins up to 10 ms (the last bin holds everything later): percentiles in O(1) memory
 MAX_WAIT_S = 0.05  # longest single wait in wall seconds, so stop() is honoured within ~50 ms
+DEADLINE_SUMMARY_S = 60.0  # wall seconds between two log lines summing up deadline misses
+_log = logging.getLogger("neuroctl.runtime.loop")
 
 
 def build_loop(cfg: DeployConfig, transport: Transport | None = None, *, manage_transport: bool = True,
-               on_status: Callable[[dict], None] | None = None) -> ControlLoop:
+               on_status: Callable[[dict], None] | None = None, notifier: Notifier | None = None) -> ControlLoop:
     """A ready loop for ``cfg``: the core is loaded (and verified again); the transport is not opened yet.
 
     ``on_status`` is called with every status record too (``neuroctl run --print-status``, tests).
@@ -93,7 +103,8 @@ def build_loop(cfg: DeployConfig, transport: Transport | None = None, *, manage_
                                         verify_blob=cfg.verify_blob)
     if transport is None:
         transport = make_transport(cfg)
-    return ControlLoop(core, transport, cfg, manage_transport=manage_transport, on_status=on_status)
+    return ControlLoop(core, transport, cfg, manage_transport=manage_transport, on_status=on_status,
+                       notifier=notifier)
 
 
 class SetpointFilter:
@@ -133,10 +144,13 @@ class SetpointFilter:
 
 class ControlLoop:
     def __init__(self, core: ControllerCore, transport: Transport, cfg: DeployConfig, *,
-                 manage_transport: bool = True, on_status: Callable[[dict], None] | None = None) -> None:
+                 manage_transport: bool = True, on_status: Callable[[dict], None] | None = None,
+                 notifier: Notifier | None = None) -> None:
         self.core, self.transport, self.cfg = core, transport, cfg
         self.manage_transport = manage_transport
         self.on_status = on_status
+        # $NOTIFY_SOCKET (systemd Type=notify); a no-op without one.  Pinged from the loop thread.
+        self.notifier = notifier if notifier is not None else Notifier()
         self._stop = threading.Event()
         self.realtime: dict = {}
         self._reset_state()
@@ -157,6 +171,11 @@ class ControlLoop:
         self._y: np.ndarray | None = None
         self._y_wall = 0.0
         self._start_wall = time.monotonic()
+        self._seeded = False                  # u[k-1] taken from the first measurement's readback
+        self._logged_state: tuple = ("model", None)
+        self._logged_restarts = 0
+        self._logged_misses = 0
+        self._next_miss_summary = self._start_wall + DEADLINE_SUMMARY_S
 
     # --- control -------------------------------------------------------------------------------
 
@@ -186,12 +205,21 @@ class ControlLoop:
             self.transport.open()
         try:
             self._next_status = self._start_wall + self._status_period_wall()
-            if self.cfg.timing.mode == "lockstep":
+            cfg = self.cfg
+            event(_log, logging.INFO, "start",
+                  f"running {self.core.manifest.name} ({cfg.timing.mode}, ts {cfg.timing.ts:g} s); u[k-1] will be "
+                  f"the plant's readback of its applied input if the first measurement carries one, else "
+                  f"initial_u {cfg.initial_u.tolist()}", model=self.core.manifest.name)
+            self.notifier.ready(f"running {self.core.manifest.name}, waiting for the first measurement")
+            if cfg.timing.mode == "lockstep":
                 self._run_lockstep(max_steps, stopping)
             else:
                 self._run_periodic(max_steps, stopping)
+            self.notifier.stopping()
             final = self.status()
+            self._log_changes(final_summary=True)
             self._publish(final)
+            event(_log, logging.INFO, "stop", f"stopped after {self.steps} steps", steps=self.steps)
             return final
         finally:
             if self.manage_transport:
@@ -234,10 +262,14 @@ class ControlLoop:
                     u = core.fallback(t, NO_SETPOINT)
                 else:
                     u = core.update(self._y, sp, t)
-            send("u", k, time.time(), u)
+            if self._y is not None:
+                # Before the first measurement nothing is sent: the runtime does not know yet what
+                # the actuator holds (its readback comes with y), and the plant keeps its own input.
+                send("u", k, time.time(), u)
             self._record_step(t0, t)
             k += 1
             deadline += period
+            self._log_changes()
             self._maybe_status(clock())
 
     def _run_lockstep(self, max_steps: int | None, stopping) -> None:
@@ -259,6 +291,8 @@ class ControlLoop:
             elif now - self._y_wall > stale_wall:
                 # Nothing to answer, so nothing is sent; flagged so the operator sees it.
                 self._mark_stale(True)
+            self._log_changes()
+            self.notifier.ping(now)
             self._maybe_status(now)
 
     # --- pieces -----------------------------------------------------------------------------
@@ -270,6 +304,7 @@ class ControlLoop:
             if remaining <= 0 or stopping():
                 return
             sample = recv(min(remaining, MAX_WAIT_S))
+            self.notifier.ping()
             if sample is not None:
                 self._accept(sample, clock())
 
@@ -281,12 +316,64 @@ class ControlLoop:
                 return self._reject("y_length")
             if not np.all(np.isfinite(values)):
                 return self._reject("y_nonfinite")
+            if not self._seeded:
+                self._seed_from_readback(s)
             self._y, self._y_wall = values, now
             return True
         if s.kind == "setpoint":
             why = self.setpoint.offer(values)
-            return True if why is None else self._reject(why)
+            if why is None:
+                event(_log, logging.INFO, "setpoint_accepted", f"set point {values.tolist()} accepted",
+                      setpoint=values.tolist())
+                return True
+            lim = self.cfg.setpoint
+            event(_log, logging.WARNING, "setpoint_rejected",
+                  f"set point {values.tolist()} rejected ({why}; accepted: [{lim.y_min.tolist()}, "
+                  f"{lim.y_max.tolist()}])", setpoint=values.tolist(), reason=why)
+            return self._reject(why)
         return self._reject("unexpected_kind")
+
+    def _seed_from_readback(self, s: Sample) -> None:
+        """Bumpless (re)start: u[k-1] is what the actuator really holds, when the plant says so."""
+        self._seeded = True
+        readback = getattr(s, "u_applied", None)
+        if readback is not None:
+            ua = np.asarray(readback, float).reshape(-1)
+            if ua.shape == (self.cfg.n_u,) and np.all(np.isfinite(ua)):
+                self.core.seed_input(ua)
+                event(_log, logging.INFO, "seeded", f"bumpless start: u[k-1] = {ua.tolist()}, the plant's "
+                      "readback of its applied input; the first move is rate-limited from it", u=ua.tolist())
+                return
+            self._reject("u_applied_invalid")
+        event(_log, logging.WARNING, "no_readback",
+              f"the plant reports no applied input (u_applied) in its y frames: u[k-1] starts from initial_u "
+              f"{self.cfg.initial_u.tolist()}, not from what the actuator holds", u=self.cfg.initial_u.tolist())
+
+    def _log_changes(self, final_summary: bool = False) -> None:
+        """One log line per change of state: fallback and back, a plant stream restart, deadline misses."""
+        core = self.core
+        state = ("fallback", "stale") if self.stale else (core.mode, core.fallback_reason)
+        if state != self._logged_state:
+            if state[0] == "fallback":
+                event(_log, logging.WARNING, "fallback", f"model -> fallback ({state[1]}): "
+                      f"{self.cfg.fallback.mode} input {core.u.tolist()}", reason=state[1], u=core.u.tolist())
+            else:
+                event(_log, logging.INFO, "model", f"fallback ({self._logged_state[1]}) -> model", reason=None)
+            self._logged_state = state
+        link = getattr(self.transport, "link", None)
+        restarts = getattr(link, "restarts", 0) if link is not None else 0
+        if restarts != self._logged_restarts:
+            event(_log, logging.WARNING, "stream_restart", f"a sender restarted its stream (new stream id; "
+                  f"{restarts} restarts so far)", restarts=restarts)
+            self._logged_restarts = restarts
+        now = time.monotonic()
+        if self.deadline_misses != self._logged_misses and (final_summary or now >= self._next_miss_summary):
+            n = self.deadline_misses - self._logged_misses
+            event(_log, logging.WARNING, "deadline_misses", f"{n} deadline misses (ticks skipped) since the last "
+                  f"summary, {self.deadline_misses} in all; max jitter {self._jitter_max:.0f} us",
+                  misses=n, total=self.deadline_misses)
+            self._logged_misses = self.deadline_misses
+            self._next_miss_summary = now + DEADLINE_SUMMARY_S
 
     def _reject(self, reason: str) -> bool:
         self.rejected[reason] = self.rejected.get(reason, 0) + 1

@@ -37,7 +37,7 @@ import numpy as np
 from neuroctl.runtime.action import ACTION_KINDS
 from neuroctl.runtime.features import SIGNALS, FeatureSpec
 from neuroctl.runtime.limits import bounds_problem
-from neuroctl.runtime.yamlconf import ConfigError, Section
+from neuroctl.runtime.yamlconf import ConfigError, Section, load_json
 
 if TYPE_CHECKING:  # only for type hints: the runtime never needs a plant description
     import onnxruntime
@@ -161,17 +161,7 @@ def load_manifest(path: str | Path) -> Manifest:
     Checks the manifest on its own; ``open_verified_session`` checks it against the ONNX file.
     """
     mpath = manifest_path_for(path)
-    try:
-        text = mpath.read_text()
-    except OSError as exc:
-        raise ConfigError(mpath, "<file>", str(mpath), f"a readable manifest file ({exc.strerror})") from None
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise ConfigError(mpath, "<file>", f"line {exc.lineno}", f"valid JSON ({exc.msg})") from None
-    if not isinstance(data, dict):
-        raise ConfigError(mpath, "<top level>", data, "a JSON object")
-    return parse_manifest(data, mpath)
+    return parse_manifest(load_json(mpath, what="manifest file"), mpath)
 
 
 def parse_manifest(data: dict[str, Any], path: str | Path) -> Manifest:

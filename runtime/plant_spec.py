@@ -228,18 +228,20 @@ def _transfer_matrix(model: Section, n_u: int, n_y: int, continuous: bool) -> tu
                 raise model.error(f"den[{i}][{j}]", list(d), "a non-zero denominator")
             if n_trim.size > d_trim.size:
                 raise model.error(f"num[{i}][{j}]", list(n), "a proper transfer function (num degree <= den degree)")
-            # A sampled controller reads y[k] before it applies u[k]: a discrete element with
-            # direct feedthrough (equal degrees and non-zero leading num coefficient) would make
-            # that an algebraic loop.  Continuous elements get a sample of hold delay from c2d.
-            if not continuous and n_trim.size == d_trim.size:
-                raise model.error(
-                    f"num[{i}][{j}]", list(n),
-                    "a strictly proper discrete transfer function (num degree < den degree); "
-                    "add a sample of delay if the plant responds within the same sample",
-                )
             dl = delay[i][j]
             if isinstance(dl, bool) or not isinstance(dl, int) or dl < 0:
                 raise model.error(f"delay[{i}][{j}]", dl, "a whole number of samples >= 0")
+            # A sampled controller reads y[k] before it applies u[k]: an element with direct
+            # feedthrough (equal degrees) would make that an algebraic loop.  Discretised by
+            # zero-order hold a continuous element keeps its feedthrough, unless delayed.
+            if n_trim.size == d_trim.size and (not continuous or dl == 0):
+                kind = "discrete" if not continuous else "continuous (or delay >= 1)"
+                raise model.error(
+                    f"num[{i}][{j}]", list(n),
+                    f"a strictly proper {kind} transfer function (num degree < den degree); "
+                    "add a sample of delay if the plant responds within the same sample",
+                )
+            _check_poles(model, f"den[{i}][{j}]", list(d), np.roots(d_trim), continuous)
             row.append(TransferElement(tuple(n_trim.tolist() or [0.0]), tuple(d_trim.tolist()), dl))
         rows.append(tuple(row))
     return tuple(rows)
@@ -265,4 +267,31 @@ def _state_space(model: Section, n_u: int, n_y: int) -> dict[str, np.ndarray]:
             raise model.error(key, arr.tolist(), f"shape {expect[key]} (states={n_x}, inputs={n_u}, outputs={n_y})")
     if "D" in mats and np.any(mats["D"] != 0):
         raise model.error("D", mats["D"].tolist(), "zeros: a sampled loop needs a strictly proper plant")
+    _check_poles(model, "A", mats["A"].tolist(), np.linalg.eigvals(mats["A"]), model.get_bool("continuous", False))
     return mats
+
+
+# Margin inside the stability boundary: a pole on it (an integrator) leaves the MPC teacher's
+# open-loop observer without a steady state, so the boundary itself is refused.
+_POLE_MARGIN = 1e-9
+
+
+def _check_poles(model: Section, key: str, value: Any, poles: np.ndarray, continuous: bool) -> None:
+    """Refuse an unstable (or marginally stable) element: the MPC teacher and its open-loop
+    observer need an asymptotically stable model (trainer/mpc.py); so does a resting state."""
+    if poles.size == 0 or not np.all(np.isfinite(poles)):
+        return
+    if continuous:
+        worst = poles[np.argmax(poles.real)]
+        if worst.real >= -_POLE_MARGIN:
+            raise model.error(key, value, f"a stable plant (every pole with real part < 0); it has a pole at "
+                                          f"{_fmt_pole(worst)}")
+    else:
+        worst = poles[np.argmax(np.abs(poles))]
+        if abs(worst) >= 1 - _POLE_MARGIN:
+            raise model.error(key, value, f"a stable plant (every pole inside the unit circle, |z| < 1); it has "
+                                          f"a pole at z = {_fmt_pole(worst)} (|z| = {abs(worst):.4g})")
+
+
+def _fmt_pole(p: complex) -> str:
+    return f"{p.real:.4g}" if abs(p.imag) < 1e-12 else f"{p.real:.4g}{p.imag:+.4g}j"

@@ -1,24 +1,49 @@
-"""Validated YAML loading shared by plant descriptions and deploy files.
+"""Validated YAML and JSON loading: every configuration file the project reads comes through here.
 
 Every user-facing configuration error names the file, the key (as a dotted path), the offending
 value and what was expected, so an engineer can fix the file without reading our code.  The CLI
 prints ``ConfigError`` as one line and exits 2; no traceback is shown for a user's mistake.
+
+The files are untrusted, so loading is bounded before any value is looked at:
+
+- size: at most ``MAX_FILE_BYTES``;
+- nesting: at most ``MAX_DEPTH`` levels of lists and mappings (a deep file would otherwise end
+  in a ``RecursionError`` inside the parser);
+- YAML aliases: the document expanded (every alias counted as the nodes it stands for) has at
+  most ``MAX_NODES`` nodes, checked on the composed graph before anything is constructed, so an
+  alias bomb ("billion laughs") fails at once instead of filling memory;
+- duplicate keys in one mapping are refused (YAML and JSON parsers keep the last one silently,
+  which would leave the engineer's first value ignored);
+- integers that do not fit a double are refused (a 400-digit ``initial_u`` would otherwise
+  overflow later, far from the file).
 """
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
+import re
 from pathlib import Path
 from typing import Any
 
 import yaml
 
 _MISSING = object()
+MAX_FILE_BYTES = 1 << 20      # 1 MiB: our largest file (a manifest) is a few kB
+MAX_DEPTH = 32
+MAX_NODES = 100_000
+_FLOAT_MAX = 1.7976931348623157e308
 
 
 class UserError(Exception):
-    """A mistake of the user's (bad argument, bad file): the CLI prints it as one line, no traceback."""
+    """A mistake of the user's (bad argument, bad file): the CLI prints it as one line, no traceback.
+
+    ``exit_code`` is the CLI's exit status for it (runtime/exit_codes.py): 2, a configuration
+    error, unless a subclass says otherwise.
+    """
+
+    exit_code = 2
 
 
 class ConfigError(UserError, ValueError):
@@ -26,54 +51,216 @@ class ConfigError(UserError, ValueError):
 
     def __init__(self, file: str | Path, key: str, value: Any, expected: str) -> None:
         self.file, self.key, self.value, self.expected = str(file), key, value, expected
-        shown = "<missing>" if value is _MISSING else repr(value)
-        if len(shown) > 120:
-            shown = shown[:117] + "..."
+        shown = "<missing>" if value is _MISSING else _short_repr(value)
         super().__init__(f"{self.file}: key '{key}': got {shown}, expected {expected}")
 
 
-def load_yaml(path: str | Path) -> dict[str, Any]:
-    """Read a YAML mapping, turning I/O and syntax problems into ``ConfigError``."""
-    path = Path(path)
+def _short_repr(value: Any) -> str:
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) > 10**30:
+        return f"an integer of {len(str(abs(value)))} digits"
     try:
-        text = path.read_text()
+        shown = repr(value)
+    except (ValueError, RecursionError):  # e.g. int too large to print
+        shown = f"<{type(value).__name__}>"
+    shown = shown.replace("\n", " ")
+    return shown if len(shown) <= 120 else shown[:117] + "..."
+
+
+class _HugeInt:
+    """An integer literal too long to be worth converting; reported with its key by ``_check_tree``."""
+
+    def __init__(self, text: str) -> None:
+        self.text = text
+
+    def __repr__(self) -> str:
+        return f"an integer of {len(self.text.lstrip('+-'))} digits"
+
+
+def _read_text(path: Path, what: str) -> str:
+    try:
+        with open(path, "rb") as f:
+            raw = f.read(MAX_FILE_BYTES + 1)
     except OSError as exc:
-        raise ConfigError(path, "<file>", str(path), f"a readable file ({exc.strerror})") from None
+        raise ConfigError(path, "<file>", str(path), f"a readable {what} ({exc.strerror})") from None
+    if len(raw) > MAX_FILE_BYTES:
+        raise ConfigError(path, "<file>", f"more than {MAX_FILE_BYTES} bytes",
+                          f"a {what} of at most {MAX_FILE_BYTES} bytes")
     try:
-        data = yaml.safe_load(text)
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(path, "<file>", f"byte {exc.start}", f"a UTF-8 text {what}") from None
+
+
+def _check_tree(data: Any, path: Path) -> None:
+    """Depth and numbers of a loaded document, walked once without recursion."""
+    stack: list[tuple[Any, str, int]] = [(data, "", 0)]
+    while stack:
+        value, key, depth = stack.pop()
+        if depth > MAX_DEPTH:
+            raise ConfigError(path, key or "<top level>", "deeper nesting", f"lists and mappings nested at most "
+                                                                         f"{MAX_DEPTH} deep")
+        if isinstance(value, dict):
+            stack.extend((v, f"{key}.{k}" if key else str(k), depth + 1) for k, v in value.items())
+        elif isinstance(value, list):
+            stack.extend((v, f"{key}[{i}]", depth + 1) for i, v in enumerate(value))
+        elif isinstance(value, _HugeInt) or (
+                isinstance(value, int) and not isinstance(value, bool) and abs(value) > _FLOAT_MAX):
+            raise ConfigError(path, key or "<top level>", value,
+                              f"a number that fits a double (|x| <= {_FLOAT_MAX:.4g})")
+
+
+# --- YAML --------------------------------------------------------------------------------------
+
+
+class _Refused(Exception):
+    """Raised inside the loader; turned into ConfigError with the file name by ``load_yaml``."""
+
+    def __init__(self, key: str, value: Any, expected: str) -> None:
+        super().__init__(expected)
+        self.key, self.value, self.expected = key, value, expected
+
+
+def _line(node: yaml.Node) -> str:
+    return f"line {node.start_mark.line + 1}" if node.start_mark else "somewhere"
+
+
+class _BoundedLoader(yaml.SafeLoader):
+    """PyYAML's safe loader with a nesting cap, an expansion cap, no duplicate keys, bounded ints."""
+
+    def __init__(self, stream: str) -> None:
+        super().__init__(stream)
+        self._depth = 0
+
+    def compose_node(self, parent, index):
+        self._depth += 1
+        try:
+            if self._depth > MAX_DEPTH:
+                mark = self.peek_event().start_mark
+                raise _Refused("<file>", f"line {mark.line + 1}", f"lists and mappings nested at most {MAX_DEPTH} deep")
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+    def get_single_node(self):
+        node = super().get_single_node()
+        if node is not None:
+            _check_expansion(node)
+        return node
+
+    def construct_mapping(self, node, deep=False):
+        if isinstance(node, yaml.MappingNode):
+            seen: set = set()
+            for key_node, _ in node.value:
+                if key_node.tag == "tag:yaml.org,2002:merge":
+                    continue
+                key = self.construct_object(key_node, deep=True)
+                try:
+                    duplicate = key in seen
+                except TypeError:
+                    raise _Refused("<file>", _line(key_node), "mapping keys that are plain values") from None
+                if duplicate:
+                    raise _Refused(str(key), _line(key_node), "each key once in a mapping (this one is repeated)")
+                seen.add(key)
+        return super().construct_mapping(node, deep=deep)
+
+    def construct_yaml_int(self, node):
+        digits = self.construct_scalar(node).replace("_", "")
+        if len(digits.lstrip("+-")) > 400:
+            return _HugeInt(digits)
+        return super().construct_yaml_int(node)
+
+
+_BoundedLoader.add_constructor("tag:yaml.org,2002:int", _BoundedLoader.construct_yaml_int)
+
+
+def _check_expansion(root: yaml.Node) -> None:
+    """Refuse a document whose aliases expand to more than MAX_NODES nodes (memoised, no recursion)."""
+    sizes: dict[int, int] = {}
+    stack: list[tuple[yaml.Node, bool]] = [(root, False)]
+    while stack:
+        node, children_done = stack.pop()
+        if id(node) in sizes:
+            continue
+        if isinstance(node, yaml.ScalarNode):
+            sizes[id(node)] = 1
+            continue
+        kids = ([n for pair in node.value for n in pair] if isinstance(node, yaml.MappingNode) else list(node.value))
+        if children_done:
+            total = 1 + sum(sizes.get(id(k), 0) for k in kids)
+            if total > MAX_NODES:
+                raise _Refused("<file>", f"{_line(node)} (aliases expand to more than {MAX_NODES} nodes)",
+                               f"a document of at most {MAX_NODES} values once its aliases are expanded")
+            sizes[id(node)] = total
+        else:
+            stack.append((node, True))
+            stack.extend((k, False) for k in kids if id(k) not in sizes)
+
+
+def load_yaml(path: str | Path, what: str = "YAML file") -> dict[str, Any]:
+    """Read a YAML mapping (bounded as the module docstring says); every problem is a ``ConfigError``."""
+    path = Path(path)
+    text = _read_text(path, what)
+    loader = None
+    try:
+        loader = _BoundedLoader(text)  # its reader already refuses control characters
+        data = loader.get_single_data()
+    except _Refused as exc:
+        raise ConfigError(path, exc.key, exc.value, exc.expected) from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"line {mark.line + 1}" if mark else "somewhere"
         raise ConfigError(path, "<file>", where, f"valid YAML ({exc.__class__.__name__})") from None
+    except (RecursionError, ValueError, OverflowError, MemoryError) as exc:
+        raise ConfigError(path, "<file>", str(path), f"valid YAML ({type(exc).__name__})") from None
+    finally:
+        if loader is not None:
+            loader.dispose()
     if not isinstance(data, dict):
         raise ConfigError(path, "<top level>", data, "a mapping of keys to values")
+    _check_tree(data, path)
     return data
 
 
+# --- JSON --------------------------------------------------------------------------------------
+
+_JSON_STRING = re.compile(r'"(?:[^"\\]|\\.)*"', re.S)
+
+
+def _json_depth(text: str) -> int:
+    brackets = re.findall(r"[\[\]{}]", _JSON_STRING.sub("", text))
+    steps = (1 if b in "[{" else -1 for b in brackets)
+    return max(itertools.accumulate(steps), default=0)
+
+
 def load_json(path: str | Path, what: str = "JSON file") -> dict[str, Any]:
-    """Read a JSON object, turning I/O and syntax problems and duplicate keys into ``ConfigError``."""
+    """Read a JSON object (bounded like ``load_yaml``); every problem is a ``ConfigError``."""
     path = Path(path)
-    try:
-        text = path.read_text()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(path, "<file>", str(path), f"a readable {what} ({getattr(exc, 'strerror', exc)})") from None
+    text = _read_text(path, what)
+    if _json_depth(text) > MAX_DEPTH:
+        raise ConfigError(path, "<file>", "deeper nesting", f"arrays and objects nested at most {MAX_DEPTH} deep")
 
     def no_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
         out: dict[str, Any] = {}
         for k, v in pairs:
             if k in out:
-                raise ConfigError(path, k, v, "each key once (this key appears twice in one object)")
+                raise ConfigError(path, k, v, "each key once in an object (this one is repeated)")
             out[k] = v
         return out
 
+    def bounded_int(digits: str) -> int | _HugeInt:
+        return _HugeInt(digits) if len(digits.lstrip("-")) > 400 else int(digits)
+
     try:
-        data = json.loads(text, object_pairs_hook=no_duplicates)
+        data = json.loads(text, object_pairs_hook=no_duplicates, parse_int=bounded_int)
     except json.JSONDecodeError as exc:
         raise ConfigError(path, "<file>", f"line {exc.lineno}", f"valid JSON ({exc.msg})") from None
-    except (RecursionError, ValueError) as exc:
+    except (RecursionError, ValueError, OverflowError) as exc:
+        if isinstance(exc, ConfigError):
+            raise
         raise ConfigError(path, "<file>", str(path), f"valid JSON ({type(exc).__name__})") from None
     if not isinstance(data, dict):
         raise ConfigError(path, "<top level>", data, f"a JSON object ({what})")
+    _check_tree(data, path)
     return data
 
 

@@ -17,6 +17,7 @@ cantools and the DBC); the status frame is packed by cantools from the DBC.
 
 from __future__ import annotations
 
+import errno
 import functools
 import math
 import struct
@@ -29,7 +30,7 @@ from neuroctl.runtime.fallback import OTHER_REASON_CODE, REASON_CODES, REASON_NA
 from neuroctl.runtime.transport.auth import frame_mac, mac_ok
 from neuroctl.runtime.transport.base import ROLES, Counters, Sample, Transport
 from neuroctl.runtime.transport.can_classic import CLASSIC_MAX_NODE_ID, PIECES, Assembler, piece_id, split
-from neuroctl.runtime.transport.errors import TransportOpenError
+from neuroctl.runtime.transport.errors import TransportOpenError, TransportUnavailable
 from neuroctl.runtime.transport.sequence import (
     DEFAULT_SILENCE_S,
     FrameCounter,
@@ -123,6 +124,10 @@ class _Layout:
     def unpack(self, data: bytes) -> dict:
         return self.message.decode(data, decode_choices=False, scaling=False)
 
+# The interface does not exist (yet) or is down: at boot the driver or `ip link set up` may
+# simply not have run yet, so these are "not there yet", not a configuration error.
+_NOT_THERE_YET = {errno.ENODEV, errno.ENXIO, errno.ENETDOWN}
+
 
 class CanTransport(Transport):
     """One role's view of a control loop on a CAN FD bus (python-can: socketcan, or virtual in tests)."""
@@ -206,6 +211,9 @@ class CanTransport(Transport):
         try:
             self._bus = can.Bus(**kwargs)
         except (can.CanError, OSError, ValueError, TypeError, ImportError, NotImplementedError) as exc:
+            if isinstance(exc, OSError) and exc.errno in _NOT_THERE_YET:
+                raise TransportUnavailable(f"CAN bus {where} is not there yet: {exc} (a service manager may "
+                                           "retry once the interface is up)") from None
             hint = ("a socketcan interface must be up in FD mode: ip link set can0 up type can bitrate 500000 "
                     "dbitrate 2000000 fd on" if self.fd else "a socketcan interface must be up: ip link set can0 "
                     "up type can bitrate 500000")

@@ -23,7 +23,8 @@ from neuroctl.runtime.transport.base import ROLES, Transport
 from neuroctl.runtime.yamlconf import _MISSING, Section
 
 KINDS = ("zenoh", "can")
-ZENOH_KEYS = ("kind", "prefix", "mode", "listen", "connect", "multicast_scouting", "zenoh_config", "auth")
+ZENOH_KEYS = ("kind", "prefix", "mode", "listen", "connect", "multicast_scouting", "zenoh_config", "auth",
+              "connect_timeout_s")
 CAN_KEYS = ("kind", "interface", "channel", "node_id", "bitrate", "data_bitrate", "bitrate_switch", "auth", "fd",
             "options")
 DEFAULT_CAN_INTERFACE, DEFAULT_CAN_CHANNEL = "socketcan", "can0"  # where neither we nor python-can are told

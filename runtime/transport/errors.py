@@ -1,6 +1,8 @@
-"""The one error a transport raises to its user: it could not open (bad endpoint, no such bus).
+"""The errors a transport raises to its user: it could not open (bad endpoint, no such bus).
 
-A ``UserError``, so ``neuroctl run``/``sim``/``setpoint`` print it as one line and exit 2.
+``UserError``s, so ``neuroctl run``/``sim``/``setpoint`` print them as one line.
+``TransportOpenError`` exits 2 (a configuration a restart cannot fix); ``TransportUnavailable``
+exits 75 (runtime/exit_codes.py): the peer or bus is not there yet, and a service manager retries.
 Received data never raises; it is counted (see ``runtime.transport.base``).
 """
 
@@ -11,3 +13,9 @@ from neuroctl.runtime.yamlconf import UserError
 
 class TransportOpenError(UserError):
     """The transport could not be opened; the message says what and where."""
+
+
+class TransportUnavailable(TransportOpenError):
+    """The peer, router or bus is not there (yet): retrying later may succeed."""
+
+    exit_code = 75  # runtime.exit_codes.EXIT_UNAVAILABLE

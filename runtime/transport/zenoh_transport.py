@@ -11,6 +11,7 @@ plant it was not told about (docs/protocol.md, "Zenoh configuration").
 from __future__ import annotations
 
 import json
+import logging
 import math
 import queue
 import threading
@@ -21,7 +22,7 @@ from collections.abc import Sequence
 import numpy as np
 from neuroctl.runtime import wire
 from neuroctl.runtime.transport.base import ROLES, Counters, Sample, Transport
-from neuroctl.runtime.transport.errors import TransportOpenError
+from neuroctl.runtime.transport.errors import TransportOpenError, TransportUnavailable
 from neuroctl.runtime.transport.sequence import (
     DEFAULT_SILENCE_S,
     FrameCounter,
@@ -34,6 +35,7 @@ from neuroctl.runtime.transport.sequence import (
 
 DEFAULT_PREFIX = "neuroctl"
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+DEFAULT_CONNECT_TIMEOUT_S = 30.0  # client mode: how long open() waits for a router
 QUEUE_SIZE = 256   # payloads waiting for recv; beyond this they are dropped and counted
 CHANNEL_SIZE = 64  # Zenoh's own FIFO per subscriber (samples, each up to the router's size limit)
 MAX_STATUS_SIZE = 65536
@@ -41,6 +43,7 @@ MAX_STATUS_SIZE = 65536
 SENDS = {"controller": ("u",), "plant": ("y",), "operator": ("setpoint",)}
 RECEIVES = {"controller": ("y", "setpoint"), "plant": ("u",), "operator": ()}
 STATUS_KEY = "status"
+_log = logging.getLogger("neuroctl.runtime.transport")
 
 
 def key_for(prefix: str, kind: str) -> str:
@@ -80,7 +83,7 @@ class ZenohTransport(Transport):
         self, role: str, prefix: str = DEFAULT_PREFIX, n_u: int = 1, n_y: int = 1, *,
         listen: Sequence[str] = (), connect: Sequence[str] = (), mode: str = "peer",
         multicast_scouting: bool = False, key: bytes | None = None, silence_s: float = DEFAULT_SILENCE_S,
-        config_file: str | None = None,
+        config_file: str | None = None, connect_timeout_s: float = DEFAULT_CONNECT_TIMEOUT_S,
     ) -> None:
         if role not in ROLES:
             raise ValueError(f"role must be one of {ROLES}, got {role!r}")
@@ -91,6 +94,7 @@ class ZenohTransport(Transport):
         self.multicast_scouting = multicast_scouting
         self.key = key
         self.config_file = config_file
+        self.connect_timeout_s = connect_timeout_s
         self.counters = Counters()
         self.link = LinkStats()
         self.stream = new_stream_id()
@@ -118,13 +122,7 @@ class ZenohTransport(Transport):
         import zenoh
         from zenoh.handlers import FifoChannel
 
-        try:
-            self._session = zenoh.open(zenoh_config(self.listen, self.connect, self.mode, self.multicast_scouting,
-                                                    self.config_file))
-        except zenoh.ZError as exc:
-            extra = f", zenoh_config {self.config_file}" if self.config_file else ""
-            raise TransportOpenError(f"cannot open a Zenoh session (listen {self.listen}, connect "
-                                     f"{self.connect}, mode {self.mode}{extra}): {exc}") from None
+        self._session = self._open_session(zenoh)
         try:
             for kind in SENDS[self.role]:
                 # express: no batching, each sample leaves at once; REAL_TIME ahead of status.
@@ -145,6 +143,34 @@ class ZenohTransport(Transport):
         except BaseException:
             self.close()
             raise
+
+    def _open_session(self, zenoh):
+        """A session; in client mode retried until a router answers or ``connect_timeout_s`` passes.
+
+        A peer does not need anyone to open (Zenoh retries its connects in the background); a
+        client fails at once without a router, and at boot the router may simply not be up yet.
+        """
+        config = zenoh_config(self.listen, self.connect, self.mode, self.multicast_scouting, self.config_file)
+        deadline = time.monotonic() + self.connect_timeout_s
+        delay, tries = 0.1, 0
+        while True:
+            try:
+                return zenoh.open(config)
+            except zenoh.ZError as exc:
+                tries += 1
+                extra = f", zenoh_config {self.config_file}" if self.config_file else ""
+                where = f"(listen {self.listen}, connect {self.connect}, mode {self.mode}{extra})"
+                if self.mode != "client":
+                    raise TransportOpenError(f"cannot open a Zenoh session {where}: {exc}") from None
+                if time.monotonic() + delay > deadline:
+                    raise TransportUnavailable(
+                        f"no Zenoh router answered at {', '.join(self.connect)} within {self.connect_timeout_s:g} s "
+                        f"({tries} tries; transport.connect_timeout_s); a service manager may retry") from None
+                if tries == 1:
+                    _log.warning("waiting for a Zenoh router at %s (up to %g s)", ", ".join(self.connect),
+                                 self.connect_timeout_s, extra={"event": "router_wait"})
+                time.sleep(delay)
+                delay = min(delay * 2, 1.0)
 
     def close(self) -> None:
         # Undeclaring a subscriber closes its channel, which ends its pump thread; then the session.
