@@ -33,6 +33,8 @@ examples:
   neuroctl sil --plant distillation --model exported_models/distillation_ddpg.onnx --transport can \\
       --setpoint 2.5,2 --steps 1000 --plot sil.png
   neuroctl sil --plant siso --model exported_models/siso_ddpg.onnx --transport zenoh --setpoint 5 --gain-scale 1.2
+  neuroctl sil --plant siso --model exported_models/siso_ddpg.onnx --transport zenoh --setpoint 5 --steps 400 \
+      --du-max 5 --kill-runtime 200 --json      kill -9 the runtime mid-run: max_du shows the restart's move
   neuroctl sil --plant siso --model exported_models/siso_ddpg.onnx --transport can --setpoint 5 --steps 400 \
       --seed 1 --faults drop=0.2,dup=0.05,reorder=0.05,delay=2,nan=0.02,garbage=0.05,oversize=0.01 --json
   neuroctl keygen --link link.key && neuroctl sil --plant siso --model exported_models/siso_ddpg.onnx \
@@ -74,6 +76,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--plot", metavar="FILE.png", default=None,
                    help="draw every run as 'eval --plot' does (outputs, inputs with bounds, Δu, transient zoom)")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.add_argument("--du-max", type=float, default=None, metavar="D",
+                   help="tighten the runtime's rate limit to D per sample for every input (bounds.du_max)")
+    p.add_argument("--kill-runtime", type=int, default=None, metavar="STEP",
+                   help="zenoh: SIGKILL the runtime process before step STEP and start a new one "
+                        "(a bumpless restart from the plant's readback)")
     from neuroctl.runtime.log import add_log_arguments
 
     add_log_arguments(p)
@@ -109,8 +116,16 @@ def main(args: argparse.Namespace) -> int:
                         f"n_y={spec.n_y} (use --transport zenoh)")
     # SIGTERM (e.g. from a test harness) unwinds like Ctrl-C, so the finally blocks stop everything.
     signal.signal(signal.SIGTERM, _raise_interrupt)
+    if args.kill_runtime is not None:
+        if args.transport != "zenoh":
+            raise UserError("--kill-runtime needs --transport zenoh (over CAN the runtime is a thread, not a process)")
+        if not 0 < args.kill_runtime < args.steps:
+            raise UserError(f"--kill-runtime must be a step in 1..{args.steps - 1}, got {args.kill_runtime}")
+    if args.du_max is not None and not args.du_max > 0:
+        raise UserError(f"--du-max must be > 0, got {args.du_max}")
     result = run_sil(spec, args.plant, model, args.transport, setpoints, args.steps, y0, gain, seed=args.seed,
-                     output_noise=args.output_noise, input_noise=args.input_noise, link=link)
+                     output_noise=args.output_noise, input_noise=args.input_noise, link=link, du_max=args.du_max,
+                     kill_runtime_at=args.kill_runtime)
     rep, trajs = result.report, result.trajectories
     if args.plot:
         labels = ["SP " + ",".join(f"{v:g}" for v in sp) for sp in setpoints]

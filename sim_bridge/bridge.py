@@ -127,7 +127,9 @@ class PlantBridge:
         time.sleep(self.stall_pace_s)
         run.stall["end_wall"] = time.monotonic()
 
-    def run_lockstep(self, steps: int, y0=None, y_sp=None) -> BridgeRun:
+    def run_lockstep(self, steps: int, y0=None, y_sp=None,
+                     before_step: Callable[[int], None] | None = None) -> BridgeRun:
+        """``before_step(k)`` is called before y[k] is first published (``neuroctl sil --kill-runtime``)."""
         plant, tr = self.plant, self.transport
         ys, us = np.empty((steps, plant.n_y)), np.empty((steps, plant.n_u))
         y = plant.reset(y0)[0]
@@ -142,6 +144,8 @@ class PlantBridge:
                 y = plant.step(u_held)[0]
                 continue
             t = k * plant.ts  # the same expression as run_closed_loop's, so t is bit-identical
+            if before_step is not None:
+                before_step(k)
             tr.send("y", k, t, y, u_held)
             give_up = time.monotonic() + (self.first_reply_s if k == 0 else self.step_reply_s)
             while True:

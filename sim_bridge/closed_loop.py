@@ -83,6 +83,8 @@ def run_metrics(traj: Trajectory, u_min, u_max, du_max, tail: int = OE_TAIL) -> 
         "u_min": traj.u.min(axis=0).tolist(),
         "u_max": traj.u.max(axis=0).tolist(),
         "bound_violations": count_bound_violations(traj.u, traj.u_rest, u_min, u_max, du_max),
+        # The largest move applied to the plant, per input, the first one (from rest) included.
+        "max_du": np.abs(np.diff(np.vstack([traj.u_rest[None, :], traj.u]), axis=0)).max(axis=0).tolist(),
     }
 
 

@@ -47,10 +47,19 @@ class SilResult:
 
 def run_sil(spec, plant_arg: str, model: Path, transport: str, setpoints: list[list[float]], steps: int, y0,
             gain, *, seed: int = 0, output_noise: float | None = None,
-            input_noise: float | None = None, link: LinkOptions | None = None) -> SilResult:
-    """One lockstep run per set point through the runtime and the bridge, scored like ``eval``."""
+            input_noise: float | None = None, link: LinkOptions | None = None, du_max: float | None = None,
+            kill_runtime_at: int | None = None) -> SilResult:
+    """One lockstep run per set point through the runtime and the bridge, scored like ``eval``.
+
+    ``du_max`` tightens the runtime's rate limit (its deploy file's ``bounds.du_max``) for every
+    input, and bound violations are then counted against it.  ``kill_runtime_at`` (Zenoh only):
+    before y[STEP] the runtime process gets SIGKILL and a new one is started with the same deploy
+    file; the plant keeps holding u[STEP-1] and reports it, and the new runtime must take over
+    bumplessly from that readback.
+    """
     import tempfile
 
+    import numpy as np
     from neuroctl.sim_bridge.closed_loop import report, run_metrics
     from neuroctl.sim_bridge.plant import Plant
 
@@ -64,10 +73,17 @@ def run_sil(spec, plant_arg: str, model: Path, transport: str, setpoints: list[l
 
         for i, sp in enumerate(setpoints):
             deploy = _deploy_data(model, plant_arg, spec, sp, _resting_input(spec, gain, y0), link)
-            run_one = _run_zenoh if transport == "zenoh" else _run_can
-            run, controller_side, injector, watch = run_one(Path(tmp), i, deploy, new_plant, spec, steps, y0, sp, link)
+            if du_max is not None:
+                deploy["bounds"] = {"du_max": [float(du_max)] * spec.n_u}
+            if transport == "zenoh":
+                run, controller_side, injector, watch = _run_zenoh(Path(tmp), i, deploy, new_plant, spec, steps, y0,
+                                                                   sp, link, kill_runtime_at)
+            else:
+                run, controller_side, injector, watch = _run_can(Path(tmp), i, deploy, new_plant, spec, steps, y0,
+                                                                 sp, link)
             trajs.append(run.trajectory)
-            runs.append(run_metrics(run.trajectory, spec.u_min, spec.u_max, spec.du_max))
+            limit = spec.du_max if du_max is None else np.minimum(spec.du_max, du_max)
+            runs.append(run_metrics(run.trajectory, spec.u_min, spec.u_max, limit))
             detail = {"setpoint": sp, "plant_side": run.summary(), "controller_side": controller_side}
             if injector is not None:
                 detail["faults"] = _faults_detail(injector, run, controller_side, watch)
@@ -161,7 +177,7 @@ def _transport_extra(link: LinkOptions) -> dict:
     return {} if link.key_file is None else {"auth": {"key_file": str(Path(link.key_file).resolve())}}
 
 
-def _bridge(plant, transport, spec, link: LinkOptions, should_stop):
+def _bridge(plant, transport, spec, link: LinkOptions, should_stop, step_reply_s: float | None = None):
     """The plant bridge with the link's faults on its transport; (bridge, injector or None)."""
     import numpy as np
     from neuroctl.sim_bridge.bridge import RETRY_S, PlantBridge
@@ -172,8 +188,9 @@ def _bridge(plant, transport, spec, link: LinkOptions, should_stop):
         injector = FaultInjector(link.faults, link.seed, forged_y=np.asarray(spec.y_max, float),
                                  forged_u=np.asarray(spec.u_max, float))
     retry = FAULT_RETRY_S if link.faults is not None and link.faults.on_wire else RETRY_S
+    extra = {} if step_reply_s is None else {"step_reply_s": step_reply_s}
     bridge = PlantBridge(plant, transport, should_stop=should_stop, retry_s=retry, faults=injector,
-                         stall_pace_s=STALL_PACE_S)
+                         stall_pace_s=STALL_PACE_S, **extra)
     return bridge, injector
 
 
@@ -226,20 +243,32 @@ class _PortTaken(Exception):
     """The free port we picked was taken before the runtime could listen on it: pick another."""
 
 
-def _run_zenoh(tmp, i: int, deploy: dict, new_plant, spec, steps: int, y0, sp, link: LinkOptions):
+def _run_zenoh(tmp, i: int, deploy: dict, new_plant, spec, steps: int, y0, sp, link: LinkOptions,
+               kill_at: int | None = None):
     """The runtime as a child process listening on a free loopback port; the bridge connects to it."""
     for _ in range(PORT_ATTEMPTS - 1):
         try:
-            return _run_zenoh_once(tmp, i, deploy, new_plant(), spec, steps, y0, sp, link)
+            return _run_zenoh_once(tmp, i, deploy, new_plant(), spec, steps, y0, sp, link, kill_at)
         except _PortTaken:
             continue
-    return _run_zenoh_once(tmp, i, deploy, new_plant(), spec, steps, y0, sp, link)
+    return _run_zenoh_once(tmp, i, deploy, new_plant(), spec, steps, y0, sp, link, kill_at)
 
 
-def _run_zenoh_once(tmp, i: int, deploy: dict, plant, spec, steps: int, y0, sp, link: LinkOptions):
+def _start_runtime(config, out_path, err_path):
     import os
     import subprocess
     import sys
+
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    with open(out_path, "w") as out, open(err_path, "w") as err:
+        return subprocess.Popen([sys.executable, "-m", "neuroctl", "run", "--config", str(config)],
+                                stdout=out, stderr=err, stdin=subprocess.DEVNULL, env=env,
+                                preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None)
+
+
+def _run_zenoh_once(tmp, i: int, deploy: dict, plant, spec, steps: int, y0, sp, link: LinkOptions,
+                    kill_at: int | None = None):
+    import os
 
     import yaml
     from neuroctl.runtime.transport.zenoh_transport import ZenohTransport
@@ -254,11 +283,18 @@ def _run_zenoh_once(tmp, i: int, deploy: dict, plant, spec, steps: int, y0, sp, 
     config.write_text(yaml.safe_dump(deploy, sort_keys=False))
     _validate(deploy, config)
     out_path, err_path = tmp / f"runtime_{i}.out", tmp / f"runtime_{i}.err"
-    env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    with open(out_path, "w") as out, open(err_path, "w") as err:
-        proc = subprocess.Popen([sys.executable, "-m", "neuroctl", "run", "--config", str(config)],
-                                stdout=out, stderr=err, stdin=subprocess.DEVNULL, env=env,
-                                preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None)
+    procs = [_start_runtime(config, out_path, err_path)]
+
+    def kill_and_restart(k: int) -> None:
+        """Before y[kill_at]: SIGKILL (no clean stop, no last words), then a fresh runtime process."""
+        nonlocal out_path, err_path
+        if k != kill_at:
+            return
+        procs[-1].kill()
+        procs[-1].wait()
+        out_path, err_path = tmp / f"runtime_{i}_restart.out", tmp / f"runtime_{i}_restart.err"
+        procs.append(_start_runtime(config, out_path, err_path))
+
     key = link.key
     watch = _StatusWatch(ZenohTransport("operator", prefix, spec.n_u, spec.n_y, connect=[endpoint], key=key)) \
         if link.stall else _NoWatch()
@@ -266,10 +302,13 @@ def _run_zenoh_once(tmp, i: int, deploy: dict, plant, spec, steps: int, y0, sp, 
         transport = ZenohTransport("plant", prefix, spec.n_u, spec.n_y, connect=[endpoint], key=key)
         transport.open()
         try:
-            bridge, injector = _bridge(plant, transport, spec, link, lambda: proc.poll() is not None)
+            # After a kill the new process needs as long to start as the first one did.
+            bridge, injector = _bridge(plant, transport, spec, link, lambda: procs[-1].poll() is not None,
+                                       step_reply_s=None if kill_at is None else 60.0)
             with watch:
-                run = bridge.run_lockstep(steps, y0, y_sp=sp)
+                run = bridge.run_lockstep(steps, y0, y_sp=sp, before_step=kill_and_restart if kill_at else None)
         except BridgeError as exc:
+            proc = procs[-1]
             if proc.poll() is not None:
                 why = _last_line(err_path)
                 if "Address already in use" in why:
@@ -279,9 +318,14 @@ def _run_zenoh_once(tmp, i: int, deploy: dict, plant, spec, steps: int, y0, sp, 
         finally:
             transport.close()
     finally:
-        _stop_process(proc)
+        for proc in procs:
+            _stop_process(proc)
     _check_resting_input(run, deploy)
-    return run, _controller_side(_last_json(out_path)), injector, watch
+    side = _controller_side(_last_json(out_path))
+    if kill_at is not None:
+        side["killed_at_step"] = kill_at
+        side["restart_log"] = [ln for ln in open(err_path).read().splitlines() if "u[k-1]" in ln][:2]
+    return run, side, injector, watch
 
 
 def _run_can(tmp, i: int, deploy: dict, new_plant, spec, steps: int, y0, sp, link: LinkOptions):
