@@ -11,7 +11,7 @@ import pytest
 
 from neuroctl.cli import main
 
-KEYS = {"setpoint", "mse", "oe", "u_min", "u_max", "bound_violations"}
+KEYS = {"setpoint", "mse", "oe", "u_min", "u_max", "bound_violations", "max_du"}
 
 
 def neuroctl(*args: str) -> subprocess.CompletedProcess:
