@@ -24,11 +24,13 @@ the input held, paced at ``stall_pace_s`` wall seconds a sample so the controlle
 
 from __future__ import annotations
 
+import logging
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+from neuroctl.runtime.log import event
 from neuroctl.runtime.transport.base import Transport
 from neuroctl.sim_bridge.closed_loop import Trajectory, setpoint_schedule
 from neuroctl.sim_bridge.faults import FaultInjector
@@ -37,6 +39,9 @@ from neuroctl.sim_bridge.plant import Plant
 RETRY_S = 0.2             # re-publish y[k] after this long without u[k]
 FIRST_REPLY_S = 60.0      # the controller may take this long to start (model checks, imports)
 STEP_REPLY_S = 10.0       # after that, a silence this long means it is gone
+
+
+_log = logging.getLogger("neuroctl.sim_bridge.bridge")
 
 
 class BridgeError(RuntimeError):
@@ -137,6 +142,7 @@ class PlantBridge:
         run = BridgeRun(Trajectory(ys, us, setpoint_schedule(y_sp, steps, plant.n_y), u_rest), "lockstep")
         u_held = u_rest.copy()
         first_u_at = last_u_at = 0.0
+        logged_restarts = getattr(getattr(tr, "link", None), "restarts", 0)
         for k in range(steps):
             if self._stalled(k):
                 self._hang(k, run)
@@ -148,6 +154,7 @@ class PlantBridge:
                 before_step(k)
             tr.send("y", k, t, y, u_held)
             give_up = time.monotonic() + (self.first_reply_s if k == 0 else self.step_reply_s)
+            silent = 0
             while True:
                 sample = tr.recv(self.retry_s)
                 if sample is not None and sample.kind == "u" and sample.seq == k:
@@ -160,8 +167,19 @@ class PlantBridge:
                     raise BridgeError(f"no input u[{k}] from the controller within "
                                       f"{self.first_reply_s if k == 0 else self.step_reply_s:g} s")
                 if sample is None:
+                    if silent == 0 and k > 0:
+                        event(_log, logging.WARNING, "controller_silent", f"no u[{k}] within {self.retry_s:g} s: "
+                              f"re-publishing y[{k}] and holding u {u_held.tolist()}", k=k)
+                    silent += 1
                     tr.send("y", k, t, y, u_held)
                     run.republished += 1
+            if silent and k > 0:
+                event(_log, logging.INFO, "controller_back", f"u[{k}] came after {silent} re-publishes", k=k)
+            restarts = getattr(getattr(tr, "link", None), "restarts", 0)
+            if restarts != logged_restarts:
+                event(_log, logging.WARNING, "stream_restart", f"the controller restarted its stream at step {k} "
+                      f"({restarts} restarts so far)", k=k, restarts=restarts)
+                logged_restarts = restarts
             last_u_at = time.perf_counter()
             if k == 0:
                 first_u_at = last_u_at

@@ -42,9 +42,17 @@ def start_runtime(config: Path) -> subprocess.Popen:
 def test_run_with_its_router_down_waits_then_runs_once_it_is_up(tmp_path):
     endpoint = free_endpoint()
     config, prefix = client_deploy(tmp_path, endpoint, timeout_s=120)
-    proc = start_runtime(config)
+    err_file = tmp_path / "runtime.err"
+    with open(err_file, "w") as err_out:
+        proc = subprocess.Popen([sys.executable, "-m", "neuroctl", "run", "--config", str(config)],
+                                stdout=subprocess.PIPE, stderr=err_out, text=True)
     try:
-        time.sleep(4.0)  # the runtime is up and retrying; nothing listens on the port yet
+        # The runtime starts, finds no router and says it waits; a few seconds later the router comes.
+        deadline = time.monotonic() + 90
+        while "waiting for a Zenoh router" not in err_file.read_text():
+            assert proc.poll() is None and time.monotonic() < deadline, err_file.read_text()
+            time.sleep(0.1)
+        time.sleep(3.0)
         assert proc.poll() is None, proc.communicate()
         spec = load_plant_spec("siso")
         plant_side = ZenohTransport("plant", prefix, 1, 1, listen=[endpoint])  # the "router" comes up
@@ -53,13 +61,12 @@ def test_run_with_its_router_down_waits_then_runs_once_it_is_up(tmp_path):
             run = PlantBridge(Plant(spec), plant_side, should_stop=lambda: proc.poll() is not None).run_lockstep(5)
         finally:
             plant_side.close()
-        out, err = proc.communicate(timeout=60)
+        out, _ = proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:
             proc.kill()
-    assert proc.returncode == 0, err
-    assert run.steps == 5 and "waiting for a Zenoh router" in err
-    assert '"steps": 5' in out
+    assert proc.returncode == 0, err_file.read_text()
+    assert run.steps == 5 and '"steps": 5' in out
 
 
 def test_a_router_that_never_comes_is_exit_75_after_connect_timeout(tmp_path):
