@@ -90,7 +90,8 @@ def run_check(path: Path) -> tuple[int | str, str]:
     return code, err.getvalue()
 
 
-def fuzz(count: int, seed: int = 0, progress: bool = False) -> tuple[Counter, list[str]]:
+def fuzz(count: int, seed: int = 0, progress: bool = False, start: int = 0) -> tuple[Counter, list[str]]:
+    """Mutants ``start .. count-1`` of the sequence ``seed`` makes (the earlier ones are made, not run)."""
     rng = random.Random(seed)
     base = base_text()
     codes: Counter = Counter()
@@ -99,6 +100,8 @@ def fuzz(count: int, seed: int = 0, progress: bool = False) -> tuple[Counter, li
         path = Path(tmp) / "deploy.yaml"
         for n in range(count):
             text = mutate(base, rng)
+            if n < start:
+                continue
             path.write_bytes(text.encode("utf-8", "surrogatepass"))
             code, err = run_check(path)
             lines = err.strip().splitlines()
@@ -106,6 +109,9 @@ def fuzz(count: int, seed: int = 0, progress: bool = False) -> tuple[Counter, li
             codes[code if ok else "failure"] += 1
             if not ok:
                 failures.append(f"mutant {n}: exit {code}, stderr {err[-300:]!r}")
+                if progress:  # at once, so that a long run that is stopped still says what failed
+                    print(failures[-1], flush=True)
+                    (Path(tempfile.gettempdir()) / f"neuroctl-fuzz-fail-{seed}-{n}.yaml").write_text(text)
             if progress and (n + 1) % 1000 == 0:
                 print(f"  {n + 1}/{count}: {dict(codes)}", file=sys.stderr, flush=True)
     return codes, failures
@@ -115,14 +121,15 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--count", type=int, default=10_000)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--start", type=int, default=0, help="skip the first mutants (made, not run)")
     args = ap.parse_args()
     import logging
 
     logging.disable(logging.CRITICAL)  # the loader's own log lines are not what is measured
     start = time.perf_counter()
-    codes, failures = fuzz(args.count, args.seed, progress=True)
+    codes, failures = fuzz(args.count, args.seed, progress=True, start=args.start)
     wall = time.perf_counter() - start
-    print(f"{args.count} mutated deploy files (seed {args.seed}) in {wall:.0f} s: "
+    print(f"mutants {args.start}..{args.count - 1} of seed {args.seed} in {wall:.0f} s: "
           f"exit 0 (still valid) {codes.get(0, 0)}, exit 2 with one line {codes.get(2, 0)}, "
           f"anything else {codes.get('failure', 0)}")
     for f in failures[:20]:

@@ -127,7 +127,8 @@ def main(argv: list[str] | None = None) -> int:
     except UserError as exc:
         code = getattr(exc, "exit_code", 2)
         what = "error" if code == 2 else "not ready"
-        print(f"neuroctl {args.command}: {what}: {exc}", file=sys.stderr)
+        one_line = str(exc).replace("\n", "\\n")
+        print(f"neuroctl {args.command}: {what}: {one_line}", file=sys.stderr)
         return code
     except KeyboardInterrupt:
         print(f"neuroctl {args.command}: interrupted", file=sys.stderr)

@@ -52,7 +52,9 @@ class ConfigError(UserError, ValueError):
     def __init__(self, file: str | Path, key: str, value: Any, expected: str) -> None:
         self.file, self.key, self.value, self.expected = str(file), key, value, expected
         shown = "<missing>" if value is _MISSING else _short_repr(value)
-        super().__init__(f"{self.file}: key '{key}': got {shown}, expected {expected}")
+        # One line whatever the file held: a value may carry newlines into a path or a key name.
+        message = f"{self.file}: key '{key}': got {shown}, expected {expected}"
+        super().__init__(message.replace("\r", "\\r").replace("\n", "\\n"))
 
 
 def _short_repr(value: Any) -> str:

@@ -53,11 +53,12 @@ MALFORMED = {
     "ts_400_digits": lambda base: base.replace("ts: 1.0", "ts: " + "1" * 400),
     "billion_laughs": lambda base: BILLION_LAUGHS + base,
     "duplicate_key": lambda base: base + "initial_u: [1.0]\n",
+    "newline_in_a_path": lambda base: base.replace("plant: siso", "plant: |\n  sub/dir\n  x.yaml"),
 }
 EXPECT = {
     "nested_20000": "nested at most", "initial_u_400_digits": "key 'initial_u[0]'",
     "ts_400_digits": "key 'timing.ts'", "billion_laughs": "aliases are expanded",
-    "duplicate_key": "key 'initial_u'",
+    "duplicate_key": "key 'initial_u'", "newline_in_a_path": "key 'plant'",
 }
 
 
