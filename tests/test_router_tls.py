@@ -151,7 +151,8 @@ def test_mutual_tls_and_access_control_deliver_only_what_a_role_may_put(router):
         # A client whose certificate another CA signed does not even get a session.
         other = make_ca(tmp, "other-ca")
         intruder = party(tmp, other, "operator", "intruder", ep, ca_pem=tmp / "site-ca.pem")
-        with pytest.raises(TransportOpenError, match="Unable to connect"):
+        intruder.connect_timeout_s = 1.0  # a refused handshake looks like no router: retried, then given up
+        with pytest.raises(TransportOpenError, match="no Zenoh router answered"):
             intruder.open()
     finally:
         plant.close()
