@@ -152,6 +152,20 @@ class ControllerCore:
         self.mode, self.fallback_reason, self.last_t, self.last_raw = "model", None, None, None
         self._have_y = self._have_sp = False
 
+    def seed_input(self, u_applied) -> None:
+        """Take ``u_applied`` (the plant's readback) as u[k-1] before the first model step.
+
+        The history fills its window from the first row it is given, whose ``u_prev`` is then this
+        value, so both the rate limit and the model start from what the actuator really holds.
+        Outside the bounds it is kept as is: the bounds win at the next limit (as after a reset).
+        """
+        u = np.asarray(u_applied, float).reshape(-1)
+        if u.shape != (self.n_u,) or not np.all(np.isfinite(u)):
+            raise ValueError(f"u_applied must be {self.n_u} finite numbers, got {u.tolist()}")
+        self._u = u.tolist()
+        self.history.reset()
+        self._model.reset()
+
     @property
     def u(self) -> np.ndarray:
         """The input applied last."""

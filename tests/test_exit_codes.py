@@ -75,7 +75,7 @@ def test_a_router_that_never_comes_is_exit_75_after_connect_timeout(tmp_path):
     proc = start_runtime(config)
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == EXIT_UNAVAILABLE, err
-    assert time.monotonic() - start >= 1.5
+    assert time.monotonic() - start >= 1.0  # it retried (the last sleep that would pass the bound is skipped)
     last = err.strip().splitlines()[-1]
     assert "not ready" in last and "connect_timeout_s" in last and "Traceback" not in err
 

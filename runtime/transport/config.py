@@ -84,7 +84,12 @@ def _kind(section: Section) -> str:
 
 
 def _zenoh(section: Section, role: str, n_u: int, n_y: int, extra: dict) -> Transport:
-    from neuroctl.runtime.transport.zenoh_transport import DEFAULT_ENDPOINT, DEFAULT_PREFIX, ZenohTransport
+    from neuroctl.runtime.transport.zenoh_transport import (
+        DEFAULT_CONNECT_TIMEOUT_S,
+        DEFAULT_ENDPOINT,
+        DEFAULT_PREFIX,
+        ZenohTransport,
+    )
 
     section.unknown_keys(ZENOH_KEYS + ("type",))
     prefix = section.get_str("prefix", DEFAULT_PREFIX)
@@ -115,9 +120,10 @@ def _zenoh(section: Section, role: str, n_u: int, n_y: int, extra: dict) -> Tran
         if not config_file.is_file():
             raise section.error("zenoh_config", name, f"an existing Zenoh JSON5 configuration file "
                                                       f"(looked for {config_file})")
+    timeout = section.get_float("connect_timeout_s", DEFAULT_CONNECT_TIMEOUT_S, min=0.0)
     return ZenohTransport(role, prefix, n_u, n_y, listen=listen, connect=connect, mode=mode,
                           multicast_scouting=scouting, config_file=None if config_file is None else str(config_file),
-                          **extra)
+                          connect_timeout_s=timeout, **extra)
 
 
 def _endpoints(section: Section, name: str) -> list[str] | None:
