@@ -90,11 +90,12 @@ def test_units_are_optional_and_checked(tmp_path):
     assert load_plant_spec("distillation").time_unit == "min"
     spec = load_plant_spec("siso")
     assert len(spec.input_units) == spec.n_u and spec.time_unit == "s"
-    text = (Path(__file__).parents[1] / "runtime/plants/siso.yaml").read_text()
+    siso = yaml.safe_load((PLANTS_DIR / "siso.yaml").read_text())
     bad = tmp_path / "p.yaml"
-    bad.write_text(text + "\nunits:\n  time: fortnight\n")
+    # Replace the shipped file's own units (a repeated key would be refused before these checks).
+    bad.write_text(yaml.safe_dump({**siso, "units": {"time": "fortnight"}}))
     with pytest.raises(ConfigError, match=r"units.time.*fortnight.*s, min, h"):
         load_plant_spec(bad)
-    bad.write_text(text + "\nunits:\n  outputs: [a, b]\n")
+    bad.write_text(yaml.safe_dump({**siso, "units": {"outputs": ["a", "b"]}}))
     with pytest.raises(ConfigError, match=r"units.outputs.*1 unit strings"):
         load_plant_spec(bad)
