@@ -15,13 +15,13 @@ from __future__ import annotations
 import argparse
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from neuroctl.bench.common import time_calls  # noqa: E402
 from neuroctl.runtime.controller import ControllerCore  # noqa: E402
 
 
@@ -68,16 +68,6 @@ def build_models(folder: Path) -> list[Path]:
     return paths
 
 
-def time_block(fn, n: int) -> list[int]:
-    clock = time.perf_counter_ns
-    out = []
-    for _ in range(n):
-        t0 = clock()
-        fn()
-        out.append(clock() - t0)
-    return out
-
-
 def bench(model: Path, steps: int, block: int = 500) -> dict:
     core = ControllerCore.from_manifest(model)
     m = core.manifest
@@ -102,8 +92,8 @@ def bench(model: Path, steps: int, block: int = 500) -> dict:
         bare()
     t_core, t_bare = [], []
     for _ in range(max(1, steps // block)):
-        t_core += time_block(step, block)
-        t_bare += time_block(bare, block)
+        t_core += time_calls(step, block)
+        t_bare += time_calls(bare, block)
     stats = {}
     for label, ts in (("bare", t_bare), ("core", t_core)):
         a = np.array(ts) / 1e3
