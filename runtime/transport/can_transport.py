@@ -272,11 +272,13 @@ class CanTransport(Transport):
         can = self._can
         if not self.fd:
             return self._put_classic(frame_id, data)
-        msg = can.Message(arbitration_id=frame_id, data=data, is_extended_id=False, is_fd=True,
-                          bitrate_switch=self.bitrate_switch)
+        return self._send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False, is_fd=True,
+                                      bitrate_switch=self.bitrate_switch))
+
+    def _send(self, msg) -> bool:
         try:
             self._bus.send(msg, timeout=0.05)
-        except can.CanError:
+        except self._can.CanError:
             # A full transmit queue or a bus-off is the bus's state, not a bug here: count it and
             # go on; lockstep recovers (the gateway asks again), periodic sends again next tick.
             self.link.send_errors += 1
@@ -291,12 +293,8 @@ class CanTransport(Transport):
             self.link.send_errors += 1
             return False
         for piece, chunk in split(kind, data):
-            msg = can.Message(arbitration_id=piece_id(self.node_id, kind, piece), data=chunk, is_extended_id=False,
-                              is_fd=False)
-            try:
-                self._bus.send(msg, timeout=0.05)
-            except can.CanError:
-                self.link.send_errors += 1
+            if not self._send(can.Message(arbitration_id=piece_id(self.node_id, kind, piece), data=chunk,
+                                          is_extended_id=False, is_fd=False)):
                 return False
         return True
 
