@@ -110,6 +110,27 @@ def test_bias_free_increment_actor_is_exactly_zero_at_zero_error():
         replace(cfg, actor_signals=("y", "e")).check()
 
 
+def test_moves_made_view_is_zero_at_rest_and_sees_the_moves():
+    from neuroctl.runtime.plant_spec import load_plant_spec
+
+    cfg = replace(PRESETS["distillation"], window=5, actor_signals=("e", "du"))
+    cfg.check()
+    spec = load_plant_spec("distillation")
+    fs = cfg.features(spec)
+    lo, hi = action_bounds(spec, cfg.task())
+    actor, _ = build_networks(cfg, spec, fs, lo, hi)
+    for p in actor.net.parameters():
+        torch.nn.init.normal_(p)
+    e = [i for i, s in enumerate(fs.signals) if s == "e"][0] * 2
+    u = [i for i, s in enumerate(fs.signals) if s == "u_prev"][0] * 2
+    w = torch.randn(8, fs.window, fs.width) * 10
+    w[:, :, e:e + 2] = 0.0
+    w[:, :, u:u + 2] = w[:, :1, u:u + 2]                    # the same input held over the window
+    assert torch.all(actor(w) == 0.0)
+    w[:, 2, u] += 1.0                                        # one move made two samples ago
+    assert torch.all(actor(w).abs().sum(1) > 0)
+
+
 def test_tiny_training_via_cli_gives_an_actor_the_runtime_runs(tmp_path):
     from neuroctl.runtime.controller import ControllerCore
     from neuroctl.runtime.plant_spec import load_plant_spec
@@ -191,6 +212,7 @@ def test_derived_settings_follow_the_plant():
 
     pm, _ = derive_config(load_plant_spec("paper_machine"))
     assert pm.window == 3 + 2 and pm.action_kind == "increment" and not pm.actor_bias  # 3 samples of dead time
+    assert pm.actor_signals == ("e", "du") and pm.stop_after_passes == 1  # dead time: it sees its moves
     col, why = derive_config(load_plant_spec("distillation"))
     assert col.episode_steps == 400 and col.du_limit == 10.0 and len(col.eval_setpoints) == 4
     assert why["bump_test"]["time_constant"][0][0] == pytest.approx(75, abs=1)

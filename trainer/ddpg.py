@@ -90,7 +90,7 @@ class DDPGConfig:
     signals: tuple[str, ...] = ("y", "e")   # the journal's state <y, y - y_sp> (here e = y_sp - y)
     window: int = 1
     e_int_limit: float | None = None
-    actor_signals: tuple[str, ...] | None = None   # None: all of ``signals``
+    actor_signals: tuple[str, ...] | None = None   # None: all of ``signals``; "du": moves made (from u_prev)
     error_scale: float = 1.0           # e (and e_int) are multiplied by this after normalisation
     decouple: bool = False             # y-space signals premultiplied by K^-1 (static decoupler)
     actor_bias: bool = True            # False (with only e/e_int inputs): pi(0) = 0 exactly
@@ -112,9 +112,9 @@ class DDPGConfig:
         if self.eval_policy not in ("target", "online"):
             raise ValueError(f"eval_policy must be target or online, got {self.eval_policy!r}")
         if not self.actor_bias:
-            bad = [s for s in (self.actor_signals or self.signals) if s not in ("e", "e_int")]
+            bad = [s for s in (self.actor_signals or self.signals) if s not in ("e", "e_int", "du")]
             if bad or self.batch_norm:
-                raise ValueError("a bias-free actor (pi(0) = 0) may read only e and e_int and use no batch norm; "
+                raise ValueError("a bias-free actor (pi(0) = 0) may read only e, e_int and du and use no batch norm; "
                                  f"got signals {bad} batch_norm={self.batch_norm}")
 
     def task(self) -> TaskConfig:
@@ -267,6 +267,10 @@ def input_map(spec: FeatureSpec, plant: PlantSpec, signals: tuple[str, ...], cfg
             cols_b.append(-offset)
 
     for sig in signals:
+        if sig == "du":
+            cols_w.extend(_increment_rows(spec, sl, plant, cfg))
+            cols_b.extend(np.zeros(spec.n_u) for _ in range(win - 1))
+            continue
         if sig not in sl:
             raise ValueError(f"signal {sig!r} is not in the observation {spec.signals}")
         n = spec.width_of(sig)
@@ -288,6 +292,29 @@ def input_map(spec: FeatureSpec, plant: PlantSpec, signals: tuple[str, ...], cfg
                 else:
                     add(sig, np.diag(cfg.error_scale / scale), np.zeros(n))
     return np.hstack(cols_w).astype(np.float32), np.concatenate(cols_b).astype(np.float32)
+
+
+def _increment_rows(spec: FeatureSpec, sl: dict[str, slice], plant: PlantSpec, cfg: DDPGConfig) -> list[np.ndarray]:
+    """The actor's "du" view: the moves already made, u_prev[r] - u_prev[r-1] for each window row.
+
+    They are what a dead-time plant has in its pipeline and the error does not show yet (what a
+    Smith predictor adds to a PI); at rest they are all zero, so a bias-free actor keeps pi(0) = 0.
+    Scaled by the largest move (``du_limit``, else the half input range) rounded to a power of
+    two: then u * w is exact, and the matmul's fused multiply-adds cancel two equal inputs to
+    exactly 0 (with any other scale they leave the rounding error of u * w, ~1e-7 relative).
+    """
+    if "u_prev" not in sl:
+        raise ValueError(f"the actor's 'du' view needs u_prev in the observation {spec.signals}")
+    size = np.full(spec.n_u, cfg.du_limit) if cfg.du_limit else (plant.u_max - plant.u_min) / 2
+    scale = 2.0 ** np.round(np.log2(size))
+    cols = []
+    for r in range(1, spec.window):
+        w = np.zeros((spec.window * spec.width, spec.n_u))
+        at, before = r * spec.width + sl["u_prev"].start, (r - 1) * spec.width + sl["u_prev"].start
+        w[at:at + spec.n_u] += np.diag(1 / scale)
+        w[before:before + spec.n_u] -= np.diag(1 / scale)
+        cols.append(w)
+    return cols
 
 
 def mlp(n_in: int, hidden: tuple[int, ...], n_out: int, *, batch_norm: bool, bias: bool,

@@ -12,6 +12,8 @@ simulator measures (gain K, dead time, settling time; ``sim_bridge.bump_test``):
                   decoupler for 2x2 plants, the sign and size of the gain for SISO)
     window        dead time + 2 samples: the actor sees the error from before its last moves
                   reached the output, and one difference beyond that
+    moves made    with a dead time of 2 samples or more the actor also reads its own last moves
+                  (u_prev differences, zero at rest): the pipeline the error does not show yet
     du_limit      a fifth of each input's range per sample, or the rate limit if tighter
     episodes      1.3 x the open-loop settling time, rounded up to 50, within [200, 1000] samples
     reward        errors scaled by a tenth of each output's span; eps = 0.01 of that (0.1 % of span)
@@ -22,7 +24,9 @@ simulator measures (gain K, dead time, settling time; ``sim_bridge.bump_test``):
                   farthest-point sampling (MIMO)
     noise         training measurement noise, variance up to (1 % of span)^2 per episode
     target        OE <= 0.002 x the smallest output span
-    stop          3 consecutive passing evaluations or 40,000 environment steps (counted, not timed)
+    stop          the first passing evaluation (every 1,000 steps; the best actor so far is the
+                  one exported) or 25,000 environment steps, which fit in 10 minutes on one core
+                  (counted, not timed)
 
 The learning hyperparameters are the ones both shipped presets share (docs/ddpg.md): no batch norm,
 critic lr 1e-3, OU sigma 0.3 decayed to 0.05, inversion outside the bounds only, error x 10,
@@ -45,7 +49,9 @@ from neuroctl.trainer.env import reachable
 
 EVAL_POINTS_SISO = 12
 EVAL_POINTS_MIMO = 4
-MAX_STEPS = 40_000
+MAX_STEPS = 25_000
+EVAL_EVERY = 1_000
+MOVES_FROM_DEAD_TIME = 2
 
 
 def siso_eval_setpoints(plant: Plant, n: int = EVAL_POINTS_SISO) -> tuple[tuple[float, ...], ...]:
@@ -102,16 +108,19 @@ def derive_config(spec: PlantSpec, seed: int = 0) -> tuple[DDPGConfig, dict[str,
         PAPER, batch_norm=False, critic_lr=1e-3, gamma=0.95, replay_size=200_000, episodes=10**6,
         ou_sigma=0.3, ou_sigma_final=0.05, ou_decay_steps=30_000, invert="outside",
         action_kind="increment", du_limit=du_limit, signals=("y", "y_sp", "u_prev", "e"), window=window,
-        actor_signals=("e",), error_scale=10.0, decouple=True, actor_bias=False,
+        actor_signals=("e", "du") if dead >= MOVES_FROM_DEAD_TIME else ("e",), error_scale=10.0,
+        decouple=True, actor_bias=False,
         sp_spacing=spacing, max_sp_diff=None, y0_mode="grid", episode_steps=episode_steps, y_scale=y_scale,
         output_variance_max=float(np.min((0.01 * y_span) ** 2)),
         eval_setpoints=evals, eval_steps=int(max(1000, 3 * bump.max_settling)),
-        oe_target=float(0.002 * np.min(y_span)), max_steps=MAX_STEPS, minutes=None, stop_after_passes=3,
+        oe_target=float(0.002 * np.min(y_span)), max_steps=MAX_STEPS, minutes=None, stop_after_passes=1,
+        eval_every=EVAL_EVERY,
         seed=seed,
     )
     why = {
         "bump_test": bump.to_dict(),
         "window": f"dead time {dead} + 2",
+        "actor_signals": f"e{', du (moves made)' if dead >= MOVES_FROM_DEAD_TIME else ''}: dead time {dead}",
         "du_limit": f"min(rate {spec.du_max.tolist()}, 0.2 x input range {u_span.tolist()})",
         "episode_steps": f"1.3 x settling {bump.max_settling} samples, rounded up to 50, in [200, 1000]",
         "training_setpoints": f"{len(grid)} reachable points of a grid of {spacing:g}",
