@@ -314,7 +314,7 @@ class ControlLoop:
         if s.kind == "y":
             if values.shape != (self.cfg.n_y,):
                 return self._reject("y_length")
-            if not np.all(np.isfinite(values)):
+            if not np.isfinite(values).all():  # the method: np.all's Python wrapper costs more
                 return self._reject("y_nonfinite")
             if not self._seeded:
                 self._seed_from_readback(s)

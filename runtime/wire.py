@@ -27,6 +27,7 @@ frame counter shows frames lost, repeated or reordered beneath the samples.
 
 from __future__ import annotations
 
+import functools
 import math
 import struct
 import zlib
@@ -72,13 +73,8 @@ class WireSample(Sample):
 def pack_raw(kind_code: int, stream: int, seq: int, t: float, values, *, u_applied=(), counter: int = 0,
              key: bytes | None = None, version: int = VERSION, flags: int = 0, magic: bytes = MAGIC) -> bytes:
     """Build a frame without any check: for ``encode`` and for tests and fault injection."""
-    vals = np.ascontiguousarray(values, dtype="<f8").reshape(-1)
-    applied = np.ascontiguousarray(u_applied, dtype="<f8").reshape(-1)
-    flags |= FLAG_MAC if key is not None else 0
-    body = (_HEADER.pack(magic, version, kind_code, stream, seq, t, vals.size, applied.size, flags,
-                         counter % COUNTER_MODULUS, 0) + vals.tobytes() + applied.tobytes())
-    body += _CRC.pack(zlib.crc32(body))
-    return body + frame_mac(key, body) if key is not None else body
+    vals, applied = float_list(values), float_list(u_applied)
+    return _pack(kind_code, stream, seq, t, vals, applied, counter, key, version, flags, magic)
 
 
 def encode(kind: str, seq: int, t: float, values, stream: int = 0, *, counter: int = 0, u_applied=None,
@@ -86,20 +82,52 @@ def encode(kind: str, seq: int, t: float, values, stream: int = 0, *, counter: i
     """The frame of one sample; a non-finite value is a bug of the sender, so it raises."""
     if kind not in KIND_CODES:
         raise ValueError(f"kind must be one of {tuple(KIND_CODES)}, got {kind!r}")
-    vals = np.asarray(values, dtype=float).reshape(-1)
-    applied = np.asarray(() if u_applied is None else u_applied, dtype=float).reshape(-1)
-    if not 1 <= vals.size <= MAX_VALUES:
-        raise ValueError(f"a sample carries 1..{MAX_VALUES} values, got {vals.size}")
-    if applied.size and kind != "y":
+    vals = float_list(values)
+    applied = float_list(() if u_applied is None else u_applied)
+    if not 1 <= len(vals) <= MAX_VALUES:
+        raise ValueError(f"a sample carries 1..{MAX_VALUES} values, got {len(vals)}")
+    if applied and kind != "y":
         raise ValueError(f"only y frames carry u_applied, not {kind}")
-    if applied.size > 255:
-        raise ValueError(f"u_applied carries at most 255 values, got {applied.size}")
-    if not (np.all(np.isfinite(vals)) and np.all(np.isfinite(applied)) and math.isfinite(t)):
-        raise ValueError(f"refusing to send non-finite {kind}: t={t}, values={vals.tolist()}, "
-                         f"u_applied={applied.tolist()}")
+    if len(applied) > 255:
+        raise ValueError(f"u_applied carries at most 255 values, got {len(applied)}")
+    if not (all_finite(vals) and all_finite(applied) and math.isfinite(t)):
+        raise ValueError(f"refusing to send non-finite {kind}: t={t}, values={vals}, u_applied={applied}")
     if not (0 <= seq < 2**64 and 0 <= stream < 2**32):
         raise ValueError(f"seq must fit uint64 and stream uint32, got seq={seq}, stream={stream}")
-    return pack_raw(KIND_CODES[kind], stream, seq, t, vals, u_applied=applied, counter=counter, key=key)
+    return _pack(KIND_CODES[kind], stream, seq, t, vals, applied, counter, key, VERSION, 0, MAGIC)
+
+
+# The per-sample path packs and unpacks Python floats with ``struct``: for the few values of a
+# sample, numpy's per-call overhead (array creation, ufunc reductions) costs several times the
+# work itself.  The bytes are the same IEEE-754 little-endian doubles either way.
+def float_list(values) -> list[float]:
+    """``values`` as a flat list of Python floats (anything numpy can turn into float64)."""
+    if isinstance(values, np.ndarray) and values.dtype == np.float64:
+        return values.reshape(-1).tolist()
+    return np.asarray(values, dtype=float).reshape(-1).tolist()
+
+
+def all_finite(values) -> bool:
+    """True when no value is NaN or infinite (a few Python floats: cheaper than numpy)."""
+    isfinite = math.isfinite
+    for v in values:
+        if not isfinite(v):
+            return False
+    return True
+
+
+@functools.lru_cache(maxsize=64)  # value counts seen: a handful per loop
+def _doubles(count: int) -> struct.Struct:
+    return struct.Struct(f"<{count}d")
+
+
+def _pack(kind_code: int, stream: int, seq: int, t: float, vals: list[float], applied: list[float], counter: int,
+          key: bytes | None, version: int, flags: int, magic: bytes) -> bytes:
+    flags |= FLAG_MAC if key is not None else 0
+    body = (_HEADER.pack(magic, version, kind_code, stream, seq, t, len(vals), len(applied), flags,
+                         counter % COUNTER_MODULUS, 0) + _doubles(len(vals) + len(applied)).pack(*vals, *applied))
+    body += _CRC.pack(zlib.crc32(body))
+    return body + frame_mac(key, body) if key is not None else body
 
 
 def decode(data: bytes, key: bytes | None = None) -> WireSample:
@@ -137,8 +165,9 @@ def decode(data: bytes, key: bytes | None = None) -> WireSample:
         raise WireError("bad_length", "a sample must carry at least one value")
     if m and kind != "y":
         raise WireError("bad_length", f"a {kind} frame carries no u_applied, got m={m}")
-    values = np.frombuffer(data, dtype="<f8", count=n, offset=HEADER_SIZE).astype(float)
-    applied = np.frombuffer(data, dtype="<f8", count=m, offset=HEADER_SIZE + 8 * n).astype(float) if m else None
-    if not (math.isfinite(t) and np.all(np.isfinite(values)) and (applied is None or np.all(np.isfinite(applied)))):
-        raise WireError("non_finite", f"t={t}, values={values.tolist()}")
+    doubles = _doubles(n + m).unpack_from(data, HEADER_SIZE)
+    if not (math.isfinite(t) and all_finite(doubles)):
+        raise WireError("non_finite", f"t={t}, values={list(doubles[:n])}")
+    values = np.array(doubles[:n])
+    applied = np.array(doubles[n:]) if m else None
     return WireSample(kind=kind, seq=seq, t=t, values=values, u_applied=applied, stream=stream, counter=counter)

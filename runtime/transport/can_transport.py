@@ -40,6 +40,7 @@ from neuroctl.runtime.transport.sequence import (
     accept_sample,
     new_stream_id,
 )
+from neuroctl.runtime.wire import all_finite, float_list
 
 DBC_PATH = Path(__file__).resolve().parents[1] / "neuroctl.dbc"
 MESSAGE_FOR_KIND = {"y": "NC_Y", "u": "NC_U", "setpoint": "NC_SETPOINT"}
@@ -89,16 +90,22 @@ def frame_crc(frame_id: int, covered: bytes) -> int:
 def pack_sample(frame_id: int, counter: int, seq: int, stream: int, t: float, values, u_applied=(),
                 key: bytes | None = None, *, version: int = VERSION) -> bytes:
     """The 64 data bytes of a sample frame (docs/protocol.md, "Sample frames"); no checks."""
-    vals = np.concatenate([np.asarray(values, "<f8").reshape(-1), np.asarray(u_applied, "<f8").reshape(-1)])
-    n, m = np.asarray(values).size, np.asarray(u_applied).size
+    vals, applied = float_list(values), float_list(u_applied)
+    return _packfloat_list(frame_id, counter, seq, stream, t, vals, applied, key, version)
+
+
+def _packfloat_list(frame_id: int, counter: int, seq: int, stream: int, t: float, vals: list[float],
+                 applied: list[float], key: bytes | None, version: int = VERSION) -> bytes:
+    # struct on Python floats: for five values numpy's per-call overhead would be most of the cost.
+    n, m = len(vals), len(applied)
     flags = FLAG_MAC if key is not None else 0
     data = bytearray(FRAME_SIZE)
     _HEAD.pack_into(data, 0, counter & 0xFF, (n & 0x0F) | ((m & 0x0F) << 4), version, flags,
                     seq % SEQ_MODULUS, stream, t)
-    data[VALUES_OFFSET:VALUES_OFFSET + 8 * vals.size] = vals.astype("<f8").tobytes()
+    struct.pack_into(f"<{n + m}d", data, VALUES_OFFSET, *vals, *applied)
     if key is not None:
         data[MAC_OFFSET:CRC_OFFSET] = frame_mac(key, struct.pack("<I", frame_id) + bytes(data[:MAC_OFFSET]))
-    struct.pack_into("<I", data, CRC_OFFSET, frame_crc(frame_id, bytes(data[:CRC_OFFSET])))
+    struct.pack_into("<I", data, CRC_OFFSET, frame_crc(frame_id, memoryview(data)[:CRC_OFFSET]))
     return bytes(data)
 
 
@@ -231,18 +238,18 @@ class CanTransport(Transport):
     def send(self, kind: str, seq: int, t: float, values: np.ndarray, u_applied: np.ndarray | None = None) -> None:
         if kind not in SENDS[self.role]:
             raise ValueError(f"a {self.role} does not send {kind!r} (it sends {SENDS[self.role]})")
-        vals = np.asarray(values, dtype=float).reshape(-1)
+        vals = float_list(values)
         expected = self.n_u if kind == "u" else self.n_y
-        if vals.size != expected:
-            raise ValueError(f"{kind} has {expected} values here, got {vals.size}")
-        if not (np.all(np.isfinite(vals)) and math.isfinite(t)):
-            raise ValueError(f"refusing to send non-finite {kind}: t={t}, values={vals.tolist()}")
-        applied = np.asarray(() if u_applied is None or kind != "y" else u_applied, float).reshape(-1)
-        if vals.size + applied.size > self.capacity or not np.all(np.isfinite(applied)):
-            applied = np.empty(0)  # no room (or nothing sound) to read back: the frame goes without it
+        if len(vals) != expected:
+            raise ValueError(f"{kind} has {expected} values here, got {len(vals)}")
+        if not (all_finite(vals) and math.isfinite(t)):
+            raise ValueError(f"refusing to send non-finite {kind}: t={t}, values={vals}")
+        applied = float_list(() if u_applied is None or kind != "y" else u_applied)
+        if len(vals) + len(applied) > self.capacity or not all_finite(applied):
+            applied = []  # no room (or nothing sound) to read back: the frame goes without it
         layout = self._layouts[kind]
         counter = self._next_counter(layout.frame_id)
-        data = pack_sample(layout.frame_id, counter, seq, self.stream, float(t), vals, applied, self.key)
+        data = _packfloat_list(layout.frame_id, counter, seq, self.stream, float(t), vals, applied, self.key)
         frames = [data] if self.tap is None else self.tap.outgoing(kind, data)
         if all([self._put(layout.frame_id, frame) for frame in frames]):
             self.counters.sent += 1
@@ -406,11 +413,11 @@ class CanTransport(Transport):
                 or n + m > self.capacity:
             self.counters.reject("wrong_count")
             return None
-        vals = np.frombuffer(data, "<f8", count=n + m, offset=VALUES_OFFSET).astype(float)
-        if not (math.isfinite(t) and np.all(np.isfinite(vals))):
+        vals = struct.unpack_from(f"<{n + m}d", data, VALUES_OFFSET)
+        if not (math.isfinite(t) and all_finite(vals)):
             self.counters.reject("non_finite")
             return None
-        sample = Sample(kind=kind, seq=seq, t=t, values=vals[:n], u_applied=vals[n:] if m else None)
+        sample = Sample(kind=kind, seq=seq, t=t, values=np.array(vals[:n]), u_applied=np.array(vals[n:]) if m else None)
         reason = accept_sample(self._gate, self._frames, sample, stream, counter)
         if reason is None:
             return sample

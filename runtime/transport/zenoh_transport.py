@@ -103,7 +103,9 @@ class ZenohTransport(Transport):
         self._frames = FrameCounter(self.link, wire.COUNTER_MODULUS)
         self._tx_counter: dict[str, int] = {}
         self._reply = ReplyCache()
-        self._inbox: queue.Queue[tuple[str, bytes]] = queue.Queue(QUEUE_SIZE)
+        # SimpleQueue: one C-level lock per hand-off, a third of queue.Queue's cost (Condition
+        # objects in Python); the pump bounds it to QUEUE_SIZE itself.
+        self._inbox: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
         self._ready: deque[tuple[str, bytes]] = deque()
         # Largest valid payload per key, checked on the pump thread before the bytes are copied
         # out of Zenoh: an oversize flood never becomes Python objects or fills the inbox.
@@ -111,6 +113,7 @@ class ZenohTransport(Transport):
                          "setpoint": wire.frame_size(wire.MAX_VALUES, 0, mac=True), STATUS_KEY: MAX_STATUS_SIZE}
         self._dropped = {"queue_full": 0, "oversize": 0}
         self._dropped_seen = dict(self._dropped)
+        self._dropped_total = self._dropped_total_seen = 0  # read without the lock: a fast "nothing new"
         self._overflow_lock = threading.Lock()
         self._session = None
         self._publishers: dict[str, object] = {}
@@ -199,14 +202,15 @@ class ZenohTransport(Transport):
             if len(payload) > limit:  # ZBytes knows its length without copying
                 self._count_dropped("oversize")
                 continue
-            try:
-                inbox.put_nowait((kind, payload.to_bytes()))
-            except queue.Full:
+            if inbox.qsize() >= QUEUE_SIZE:
                 self._count_dropped("queue_full")
+            else:
+                inbox.put((kind, payload.to_bytes()))
 
     def _count_dropped(self, reason: str) -> None:
         with self._overflow_lock:
             self._dropped[reason] += 1
+            self._dropped_total += 1
 
     def wait_for_subscribers(self, kind: str, timeout_s: float) -> bool:
         """True once someone subscribes to what we publish as ``kind`` (e.g. an operator's set point)."""
@@ -297,7 +301,10 @@ class ZenohTransport(Transport):
                 return None
 
     def _account_dropped(self) -> None:
+        if self._dropped_total == self._dropped_total_seen:  # the common case: one int compare, no lock
+            return
         with self._overflow_lock:
+            self._dropped_total_seen = self._dropped_total
             new = {r: self._dropped[r] - self._dropped_seen[r] for r in self._dropped}
             self._dropped_seen = dict(self._dropped)
         for reason, count in new.items():
