@@ -52,6 +52,9 @@ def summarise(raw: dict, loads: dict, quick: bool) -> dict:
         r = raw["realtime"]
         out["realtime_1khz"] = {"misses": r["misses"], "p99_jitter_us": r["p99_jitter_us"],
                                 "p50_jitter_us": r["p50_jitter_us"], "max_jitter_us": r["max_jitter_us"]}
+        fifo = r.get("sched_fifo", {})
+        out["realtime_1khz"]["sched_fifo"] = {k: fifo[k] for k in ("misses", "p99_jitter_us", "p50_jitter_us",
+                                                                   "max_jitter_us", "refused") if k in fifo}
     if "datagen" in raw:
         out["datagen_vs_osqp"] = raw["datagen"]["ratio"]
     if "training" in raw:
@@ -92,6 +95,11 @@ def table(res: dict) -> str:
         rows.append(("1 kHz loop: misses / jitter p50, p99, max us",
                      f"{r['misses']} / {r['p50_jitter_us']:.0f}, {r['p99_jitter_us']:.0f}, {r['max_jitter_us']:.0f}",
                      GOALS["realtime_1khz"], la("realtime")))
+        f = r["sched_fifo"]
+        value = (f"refused: {f['refused']}" if "refused" in f else
+                 f"{f['misses']} / {f['p50_jitter_us']:.0f}, {f['p99_jitter_us']:.0f}, {f['max_jitter_us']:.0f}")
+        rows.append(("1 kHz loop, SCHED_FIFO: misses / jitter p50, p99, max us", value, GOALS["realtime_1khz"],
+                     la("realtime")))
     if "datagen_vs_osqp" in res:
         d = res["raw"]["datagen"]
         rows.append((f"mpc-data / bare OSQP loop ({d['samples']} samples)",

@@ -140,6 +140,15 @@ class ControllerCore:
 
     # --- state -------------------------------------------------------------------------------
 
+    def warm_up(self) -> None:
+        """Run the graph once on every binding, then forget it: before the clock, not on it.
+
+        onnxruntime plans and allocates on a binding's first runs; a periodic loop that paid for
+        that on its first ticks would miss them.  Counters, history and u are untouched; the
+        model's state is zeroed again.
+        """
+        self._model.warm_up()
+
     def reset(self, u0) -> None:
         """Start a run from rest with ``u0`` applied before the first sample; counters restart."""
         u0 = np.asarray(u0, float).reshape(-1)
@@ -295,6 +304,12 @@ class _BoundModel:
         self._side = 0
         self._stateful = bool(states)
         self._fresh = True
+
+    def warm_up(self) -> None:
+        for per_offset in self._bindings:
+            for binding in per_offset:
+                self._run(binding, None)
+        self.reset()
 
     def reset(self) -> None:
         for buffers in self._state:

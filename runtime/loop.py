@@ -154,6 +154,7 @@ class ControlLoop:
         self._stop = threading.Event()
         self.realtime: dict = {}
         self._reset_state()
+        core.warm_up()  # the session's first-run costs, here rather than on the first ticks
         realtime.freeze_heap()  # the model and buffers are built: the collector need not walk them again
 
     def _reset_state(self) -> None:
@@ -200,9 +201,11 @@ class ControlLoop:
         t = self.cfg.timing
         self.realtime = realtime.apply(t.sched_fifo_priority, t.cpu_affinity, t.lock_memory)
         self.core.reset(self.cfg.initial_u)
-        self._reset_state()
         if self.manage_transport:
             self.transport.open()
+        # The clock starts once the transport is up: opening a session takes milliseconds, and
+        # deadlines counted from before it would be missed before the loop had begun.
+        self._reset_state()
         try:
             self._next_status = self._start_wall + self._status_period_wall()
             cfg = self.cfg
