@@ -53,3 +53,36 @@ def test_local_ray_gives_the_same_table_as_two_workers_and_runs_resume(tmp_path)
     again = run_suite(pool_jobs, workers=1)
     assert [j.result_path.stat().st_mtime_ns for j in pool_jobs] == stamps
     assert json.dumps(again[0]["summary"]) == json.dumps(pool[0]["summary"])
+
+
+def test_sigterm_to_the_runner_stops_its_workers(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    path = tiny_suite(tmp_path)
+    runner = subprocess.Popen([sys.executable, "-m", "neuroctl", "suite", "run", str(path), "--algo", "ddpg",
+                               "--workers", "2", "--steps", "100000", "--out", str(tmp_path / "out"), "-q"],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+
+    def children() -> set[int]:
+        out = subprocess.run(["pgrep", "-P", str(runner.pid)], capture_output=True, text=True).stdout
+        return {int(p) for p in out.split()}
+
+    deadline = time.monotonic() + 120
+    while len(children()) < 2 and time.monotonic() < deadline and runner.poll() is None:
+        time.sleep(0.2)
+    workers = children()
+    assert len(workers) >= 2, runner.stderr.read().decode()[-2000:]
+    time.sleep(2)                                   # the workers are inside their trainings
+    runner.send_signal(signal.SIGTERM)
+    assert runner.wait(timeout=60) == 128 + signal.SIGTERM
+    deadline = time.monotonic() + 30
+    alive = workers
+    while alive and time.monotonic() < deadline:
+        alive = {p for p in alive if os.path.exists(f"/proc/{p}") and
+                 open(f"/proc/{p}/stat").read().split()[2] != "Z"}
+        time.sleep(0.2)
+    assert not alive                                # no orphaned training goes on

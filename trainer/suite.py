@@ -260,15 +260,25 @@ def _pool_map(jobs: list[JobSpec], workers: int, on_done: Callable[[dict], None]
     if workers <= 1:
         return [_done(run_job(j), on_done) for j in jobs]
     import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    import signal
 
     # spawn: a fresh interpreter per worker, as a Ray worker is (no forked torch or OSQP state);
     # it inherits this environment, so its libraries start single-threaded.
     os.environ.update(SINGLE_THREAD_ENV)
-    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as ex:
-        futures = {ex.submit(run_job, j): j for j in jobs}
-        done = {futures[f].plant.name: _done(f.result(), on_done) for f in as_completed(futures)}
+    # A service manager stops the runner with SIGTERM, to this process only: turned into an
+    # exception, it leaves the with-block, whose Pool.terminate() stops the workers too (they
+    # would otherwise train on, orphaned).  Finished plants are on disk; a rerun resumes.
+    previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    try:
+        with mp.get_context("spawn").Pool(workers) as pool:
+            done = {r["plant"]: _done(r, on_done) for r in pool.imap_unordered(run_job, jobs)}
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     return [done[j.plant.name] for j in jobs]
+
+
+def _raise_terminated(signum, frame) -> None:
+    raise SystemExit(128 + signum)
 
 
 def _ray_map(jobs: list[JobSpec], address: str, workers: int, on_done: Callable[[dict], None]) -> list[dict]:
