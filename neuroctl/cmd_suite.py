@@ -42,7 +42,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of every job (default 0)")
     p.add_argument("--plants", nargs="+", metavar="NAME", help="only these plants of the suite")
     p.add_argument("--samples", type=int, default=30_000, help="lstmsnn: samples per data set (default 30000)")
-    p.add_argument("--epochs", type=int, default=None, help="lstmsnn: most epochs (default: the trainer's)")
+    p.add_argument("--epochs", type=int, default=None, help="lstmsnn: most epochs (default 20)")
     p.add_argument("--steps", type=int, default=None, help="ddpg: environment steps (default: the derived stop rule)")
     p.add_argument("--eval-steps", type=int, default=None,
                    help="samples per evaluation run (default max(1000, 3 x open-loop settling time))")

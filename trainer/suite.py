@@ -47,6 +47,14 @@ ALGOS = ("lstmsnn", "ddpg")
 OE_FRACTION = 0.002     # goal: OE <= this x output span
 MSE_RATIO = 1.05        # goal (imitation): MSE <= this x the MPC teacher's
 PROFILES = ("jump", "sine", "sine_and_jump")
+# The imitation recipe for a plant of one's own (docs/own-plant.md gives the same commands).
+# The jump set is recorded without measurement noise: the step transients, which decide the
+# closed-loop MSE, are then learnt from exact outputs.  With noisy outputs in the window, least
+# squares shrinks the learnt law towards zero (errors in variables) and the first moves of small
+# steps came out timid.  The sine sets keep the noise the model must tolerate in service.
+PROFILE_OUTPUT_VARIANCE = {"jump": 0.0}     # the others: mpc-data's default
+IMITATION_EPOCHS = 20                       # when --epochs is not given
+IMITATION_BATCH = 128                       # 4x the optimiser steps of the default 512 per epoch
 
 
 # -- the suite file ----------------------------------------------------------------------------
@@ -146,13 +154,15 @@ def _train_lstmsnn(job: JobSpec, spec, work: Path) -> tuple[Path, dict]:
     data = []
     for i, profile in enumerate(PROFILES):
         path = work / f"{spec.name}_{profile}.npz"
-        save_dataset(path, generate(spec, profile, job.budget.samples, seed=job.seed * 10 + i + 1))
+        noise = {"output_variance": PROFILE_OUTPUT_VARIANCE[profile]} if profile in PROFILE_OUTPUT_VARIANCE else {}
+        save_dataset(path, generate(spec, profile, job.budget.samples, seed=job.seed * 10 + i + 1, **noise))
         data.append(str(path))
-    hp = Hyperparameters.for_arch("lstmsnn", seed=job.seed, epochs=job.budget.epochs)
+    epochs = job.budget.epochs or IMITATION_EPOCHS
+    hp = Hyperparameters.for_arch("lstmsnn", seed=job.seed, epochs=epochs, batch_size=IMITATION_BATCH)
     out = work / f"{spec.name}_lstmsnn.onnx"
-    command = (f"neuroctl suite run {job.plant.name}: neuroctl mpc-data --samples {job.budget.samples} (x3 profiles);"
-               f" neuroctl train imitation --arch lstmsnn --seed {job.seed}"
-               + (f" --epochs {job.budget.epochs}" if job.budget.epochs else ""))
+    command = (f"neuroctl suite run {job.plant.name}: neuroctl mpc-data --samples {job.budget.samples} (x3 profiles,"
+               f" jump with --output-noise 0); neuroctl train imitation --arch lstmsnn --seed {job.seed}"
+               f" --epochs {epochs} --batch-size {IMITATION_BATCH}")
     res = train_imitation("lstmsnn", job.plant.path, data, str(out), hp, "cpu", command)
     for d in data:  # the data sets are reproducible from the seed; keep the result folder small
         Path(d).unlink()
