@@ -107,6 +107,7 @@ class PlantBridge:
         if u_limits is not None:
             lo, hi = np.maximum(lo, u_limits[0]), np.minimum(hi, u_limits[1])
         self.u_lo, self.u_hi = np.asarray(lo, float), np.asarray(hi, float)
+        self._bounds = list(zip(self.u_lo.tolist(), self.u_hi.tolist()))
         self.faults = faults
         if faults is not None:
             faults.attach(transport)
@@ -114,11 +115,12 @@ class PlantBridge:
 
     def _applied(self, u, run: BridgeRun) -> np.ndarray:
         """The input the actuator takes: within the plant's bounds and ``u_limits``."""
-        u = np.asarray(u, float)
-        clamped = np.minimum(np.maximum(u, self.u_lo), self.u_hi)
-        if not np.array_equal(clamped, u):
+        # Python floats, as the runtime's limit_floats: a few inputs, every sample of a SIL run.
+        vals = np.asarray(u, float).reshape(-1).tolist()
+        clamped = [min(max(v, lo), hi) for v, (lo, hi) in zip(vals, self._bounds)]
+        if clamped != vals:
             run.clamped += 1
-        return clamped
+        return np.array(clamped)
 
     def _stalled(self, k: int) -> bool:
         return self.faults is not None and self.faults.stalled(k)
