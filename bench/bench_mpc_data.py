@@ -57,16 +57,30 @@ def record_qp_sequence(plant: str, profile: str, samples: int, seed: int) -> tup
     return np.array(qs), np.array(ls), np.array(us), np.array(moves), data
 
 
-def bare_loop(spec, q: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[tuple[float, float], np.ndarray]:
-    """(wall s, CPU s) of the bare loop, and its solutions' first moves."""
+def bare_loop(spec, q: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+              extension: bool = False) -> tuple[tuple[float, float], np.ndarray]:
+    """(wall s, CPU s) of the bare loop, and its solutions' first moves.
+
+    ``extension``: call OSQP's compiled solver object directly, as the teacher does (no wrapper
+    work per step: the least OSQP can be driven for from Python); else the public
+    ``OSQP.update``/``solve`` (the issue's floor).
+    """
     solver = MPC(spec).setup().solver  # same P, A and settings as the teacher's, fresh warm start
     n_u = spec.n_u
     first = np.empty((q.shape[0], n_u))
-    update, solve = solver.update, solver.solve
     t0, c0 = time.perf_counter(), time.process_time()
-    for k in range(q.shape[0]):
-        update(q=q[k], l=lo[k], u=hi[k])
-        first[k] = solve(raise_error=False).x[:n_u]
+    if extension:
+        ext = solver._solver
+        update, solve = ext.update_data_vec, ext.solve
+        for k in range(q.shape[0]):
+            update(q=q[k], l=lo[k], u=hi[k])
+            solve()
+            first[k] = ext.solution.x[:n_u]
+    else:
+        update, solve = solver.update, solver.solve
+        for k in range(q.shape[0]):
+            update(q=q[k], l=lo[k], u=hi[k])
+            first[k] = solve(raise_error=False).x[:n_u]
     return (time.perf_counter() - t0, time.process_time() - c0), first
 
 

@@ -57,6 +57,7 @@ def summarise(raw: dict, loads: dict, quick: bool) -> dict:
                                                                    "max_jitter_us", "refused") if k in fifo}
     if "datagen" in raw:
         out["datagen_vs_osqp"] = raw["datagen"]["ratio"]
+        out["datagen_vs_osqp_extension"] = raw["datagen"]["ratio_vs_ext"]
     if "training" in raw:
         out["training"] = {k: v.get("wall_s_to_goal", v.get("duration_s")) for k, v in raw["training"].items()}
     out["raw"] = raw
@@ -105,6 +106,8 @@ def table(res: dict) -> str:
         rows.append((f"mpc-data / bare OSQP loop ({d['samples']} samples)",
                      f"{res['datagen_vs_osqp']:.2f}  ({d['full_s']:.2f} vs {d['bare_s']:.2f} s)",
                      GOALS["datagen_vs_osqp"], la("datagen")))
+        rows.append(("mpc-data / bare loop on OSQP's compiled solver",
+                     f"{d['ratio_vs_ext']:.2f}  ({d['full_s']:.2f} vs {d['bare_ext_s']:.2f} s)", "-", la("datagen")))
     for name, v in res.get("raw", {}).get("training", {}).items():
         if v.get("steps_to_goal") is not None:
             val = f"{v['wall_s_to_goal']} s, {v['steps_to_goal']} env steps to the goal (run {v['wall_s']} s)"

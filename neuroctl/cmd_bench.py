@@ -18,7 +18,8 @@ printed beside every figure):
   sil       lockstep software-in-the-loop over Zenoh (two processes) and CAN (virtual bus)
             against a bare round trip of the same payload (goal >= 0.8)
   realtime  the periodic loop at 1 kHz (time_scale 0.001) against the plant bridge: deadline
-            misses, jitter p50/p99/max (goal: 0 misses, p99 <= 250 us on an idle machine)
+            misses, jitter p50/p99/max (goal: 0 misses, p99 <= 250 us on an idle machine); run
+            as a normal process, then again with SCHED_FIFO where the OS permits it
   datagen   neuroctl mpc-data against the bare OSQP loop over the same QPs (goal <= 1.5)
   training  wall time to the goal of the shipped trainings, read from their logs
 
@@ -31,8 +32,8 @@ examples:
   neuroctl bench --only step --only nn_mpc
 
 --json prints {"step_vs_ort", "nn_vs_mpc": {"1x1", "2x2", "4x4", "8x8"}, "sil_vs_raw": {"zenoh",
-"can"}, "realtime_1khz": {"misses", "p99_jitter_us", ...}, "datagen_vs_osqp", "training", "raw":
-{every section's figures}, "load_average", "quick", "host"}; without it a table.  Progress goes to
+"can"}, "realtime_1khz": {"misses", "p99_jitter_us", ..., "sched_fifo": {...}}, "datagen_vs_osqp",
+"training", "raw": {every section's figures}, "load_average", "quick", "host"}; without it a table.  Progress goes to
 stderr.  Run it under 'nice' on a machine others use.
 """
 

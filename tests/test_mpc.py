@@ -126,3 +126,19 @@ def test_settings_are_checked():
         MPCSettings(horizon=5, control_horizon=8)
     with pytest.raises(ValueError, match="w_du"):
         MPCSettings(w_du=0.0)
+
+
+@pytest.mark.parametrize("plant", ["paper_machine", "distillation"])
+def test_solver_extension_path_equals_the_osqp_wrapper_bit_for_bit(plant):
+    """update() calls OSQP's compiled solver directly (the wrapper's per-step overhead is more
+    than the solve): the same closed loop through the public wrapper gives the same inputs."""
+    spec = load_plant_spec(plant)
+    fast, slow = MPC(spec).setup(), MPC(spec).setup()
+    assert fast._ext is not None
+    slow._ext = None  # the public osqp API: update(q, l, u) and solve()
+    sp = np.tile(spec.y0 + 2.0, (300, 1))
+    sp[150:] = spec.y0 + 5.0  # a set-point jump: the rate limits become active
+    trajs = [run_closed_loop(Plant(spec, seed=3), mpc, sp) for mpc in (fast, slow)]
+    assert np.array_equal(trajs[0].u, trajs[1].u) and np.array_equal(trajs[0].y, trajs[1].y)
+    assert np.ptp(trajs[0].u) > 0  # the inputs moved: a loop that did nothing would pass too
+    assert fast.stats() == slow.stats()

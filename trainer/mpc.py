@@ -119,6 +119,7 @@ class MPC:
         self.w_du = _vec(s.w_du, None, n_u)
         Limits.of(self.u_min, self.u_max, self.du_max, n_u)  # the runtime's checks: u_min < u_max, du_max > 0
         self.solver = None
+        self._ext = None  # OSQP's compiled solver, when reachable (see _extension_solver)
         self.n_steps = 0
         self.n_failed = 0        # solves that gave no usable answer: the last input was held
         self.n_inaccurate = 0    # solved only to reduced accuracy (answer used)
@@ -184,6 +185,13 @@ class MPC:
         self._one = n_u == 1
         self._lim1 = (-float(self.du_max[0]), float(self.du_max[0]), float(self.u_min[0]), float(self.u_max[0]))
 
+        # OSQP treats |bounds| >= OSQP_INFTY as infinite, and its Python wrapper clamps l and u to
+        # that at every update; clamping the bound data once here gives the very same vectors.
+        inf = float(osqp.OSQP().constant("OSQP_INFTY"))
+        np.clip(self._lu, -inf, inf, out=self._lu)
+        np.clip(self._lu_base, -inf, inf, out=self._lu_base)
+        lo1, hi1 = min(max(self._lim1[2], -inf), inf), min(max(self._lim1[3], -inf), inf)
+        self._lim1 = (self._lim1[0], self._lim1[1], lo1, hi1)
         self.solver = osqp.OSQP()
         self.solver.setup(
             sparse.triu(sparse.csc_matrix(p), format="csc"), self._q, sparse.csc_matrix(a_con),
@@ -198,6 +206,7 @@ class MPC:
         # OSQP catches SIGINT during a solve and returns this status instead of letting Python
         # see it: Ctrl-C must stop the run, not become a failed QP in the data.
         self._interrupted = int(osqp.SolverStatus.OSQP_SIGINT)
+        self._ext = _extension_solver(self.solver)
         self.reset(np.clip(np.zeros(n_u), self.u_min, self.u_max))
         return self
 
@@ -227,23 +236,29 @@ class MPC:
             self._u_in.fill(hi - self._up1)
         else:
             np.subtract(self._lu_base, self._uprev, out=self._lu_in)
-        solver = self.solver
-        solver.update(q=self._q, l=self._l, u=self._u)
-        res = solver.solve(raise_error=False)
-        status = res.info.status_val
+        ext = self._ext
+        if ext is not None:
+            ext.update_data_vec(q=self._q, l=self._l, u=self._u)
+            ext.solve()
+            info, x = ext.info, ext.solution.x
+        else:
+            self.solver.update(q=self._q, l=self._l, u=self._u)
+            res = self.solver.solve(raise_error=False)
+            info, x = res.info, res.x
+        status = info.status_val
         if status == self._interrupted:
             raise KeyboardInterrupt
         self.n_steps += 1
         if status == self._solved:
-            dx = res.x
-        elif status in self._usable and np.all(np.isfinite(res.x)):
+            dx = x
+        elif status in self._usable and np.all(np.isfinite(x)):
             self.n_inaccurate += 1
-            dx = res.x
+            dx = x
         else:
             # No usable answer (e.g. infeasible because the plant rests outside the bounds):
             # hold the last input, moved only into the bounds by the clip below.
             self.n_failed += 1
-            self.last_status = str(res.info.status)
+            self.last_status = str(info.status)
             dx = np.zeros(self.n_u)
         # The QP meets its constraints only to within eps; the runtime's limit rule (rate, then
         # range) makes sure the commanded input never breaks a bound (evaluation counts
@@ -285,3 +300,19 @@ class MPC:
 def _vec(value, default, n: int) -> np.ndarray:
     v = default if value is None else value
     return np.broadcast_to(np.asarray(v, float).reshape(-1), (n,)).copy()
+
+
+def _extension_solver(solver):
+    """OSQP's compiled solver object behind the Python ``OSQP`` wrapper, or None (then the wrapper).
+
+    Per step the wrapper's ``update``/``solve`` re-clamp the bounds, look a constant up through
+    ``importlib`` twice and build a results namespace of every info field: measured here, more
+    than the solve itself for this small QP (5,000 update+solve: 0.83 s through the wrapper,
+    0.35 s on the extension object, the same solutions bit for bit).  The bounds are clamped
+    once in ``setup``, so the same vectors reach the same C calls.  ``_solver`` is not public
+    API: where a future osqp lacks it, the wrapper is used.
+    """
+    ext = getattr(solver, "_solver", None)
+    if ext is None or not all(hasattr(ext, a) for a in ("update_data_vec", "solve", "info", "solution")):
+        return None
+    return ext
