@@ -244,6 +244,24 @@ def test_a_stalled_wakeup_counts_missed_deadlines_without_a_burst(tmp_path: Path
     assert final["fallback_steps"] == {"stale": 20} and final["stale_periods"] == 1
 
 
+class SlowOpenEnd(MemoryEnd):
+    """A transport whose open takes a while, as a Zenoh session's or a CAN driver's does."""
+
+    def open(self) -> None:
+        time.sleep(0.2)
+        super().open()
+
+
+def test_deadlines_count_from_when_the_transport_is_up(tmp_path: Path, incremental_model: Path):
+    cfg = load_deploy(rm.write_deploy(tmp_path, incremental_model,
+                                      timing={"mode": "periodic", "ts": 1.0, "time_scale": 0.005}))
+    ctrl = SlowOpenEnd("controller")
+    final = build_loop(cfg, ctrl).run(max_steps=10)
+    assert ctrl.opened == 1 and final["steps"] == 10
+    # Counted from before the open, its 200 ms would be 40 missed 5 ms ticks at the first tick.
+    assert final["deadline_misses"] < 20, final["deadline_misses"]
+
+
 def test_stop_event_ends_run_promptly(tmp_path: Path, incremental_model: Path):
     cfg = load_deploy(rm.write_deploy(tmp_path, incremental_model, timing={"mode": "periodic", "ts": 1.0}))
     ctrl, _ = link()

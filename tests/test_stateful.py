@@ -89,6 +89,29 @@ def test_state_stays_coherent_through_fallback(trained):
     np.testing.assert_allclose(np.array(us[1]), np.array(us[0]), rtol=0, atol=1e-6)
 
 
+def test_warm_up_leaves_no_trace(trained):
+    """The loop runs every binding once before its clock starts: what follows must not see it."""
+    spec = load_plant_spec(PLANT)
+    runs = []
+    for warm in (False, True):
+        core = ControllerCore.from_manifest(trained["lstmsnn_inc"][1], spec)
+        p = Plant(spec, seed=5, output_variance=0.01)
+        y = p.reset()[0]
+        core.reset(p.u_rest[0])
+        if warm:
+            core.update(y, np.array([3.0]), 0.0)  # a step first, so the state is not zero any more
+            core.reset(p.u_rest[0])
+            core.warm_up()                          # after the reset: nothing may follow from it
+        us = []
+        for k in range(200):
+            u = core.update(y, np.array([3.0 if k < 100 else -1.0]), float(k))
+            us.append(u)
+            y = p.step(u)[0]
+        runs.append(np.array(us))
+    assert np.ptp(runs[0]) > 0
+    np.testing.assert_array_equal(runs[1], runs[0])
+
+
 def test_state_declared_in_the_manifest_must_match_the_graph(trained, tmp_path):
     import shutil
 
