@@ -99,21 +99,42 @@ class Parser(argparse.ArgumentParser):
         self._negative_number_matcher = self._NUMBERS
 
 
-def build_parser() -> argparse.ArgumentParser:
+class _VersionAction(argparse.Action):
+    """``--version``, read from the installed distribution only when asked (a metadata scan costs
+    ~0.1 s, which every ``neuroctl run`` would pay at start otherwise)."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS, help=None) -> None:
+        super().__init__(option_strings, dest=dest, default=default, nargs=0,
+                         help=help or "show the version and exit")
+
+    def __call__(self, parser, namespace, values, option_string=None) -> None:
+        parser.exit(message=f"neuroctl {version()}\n")
+
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The whole command line, or with ``command`` only that sub-command's parser.
+
+    Building one sub-command's parser imports only its module: ``neuroctl run`` starts without
+    importing what ``bench``, ``train`` or ``monitor`` need for their options (a SIL run and a
+    service restart wait for that start-up).
+    """
     parser = Parser(
         prog="neuroctl",
         description="Learned process controllers: train on a workstation, deploy an ONNX model to the edge.",
         epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("--version", action="version", version=f"neuroctl {version()}")
+    parser.add_argument("--version", action=_VersionAction)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    add_command_parsers(sub, COMMANDS, "_module")
+    entries = [entry for entry in COMMANDS if entry[0] == command] if command else COMMANDS
+    add_command_parsers(sub, entries or COMMANDS, "_module")
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else argv
+    # 'neuroctl run ...': only run's parser; anything else ('--help', a typo) gets the full one.
+    parser = build_parser(argv[0] if argv and argv[0] in dict(COMMANDS) else None)
     args = parser.parse_args(argv)
     if not getattr(args, "_module", None):
         parser.print_help()

@@ -134,6 +134,23 @@ class PlantBridge:
         time.sleep(self.stall_pace_s)
         run.stall["end_wall"] = time.monotonic()
 
+    def _await_controller(self, give_up: float) -> None:
+        """Before y[0]: wait until a controller subscribes, where the transport can tell (Zenoh).
+
+        A y[0] sent to nobody is lost and sent again only after ``retry_s``: a start-up measured
+        in steps of 0.2 s.  Waiting for the subscription instead, y[0] goes out the moment the
+        controller can take it.  (CAN cannot tell: the retries find it.)
+        """
+        matched = getattr(self.transport, "wait_for_subscribers", None)
+        if matched is None:
+            return
+        while not matched("y", 0.05):
+            if self.should_stop():
+                raise BridgeError("stopped while waiting for a controller to subscribe")
+            if time.monotonic() > give_up:
+                raise BridgeError(f"no input u[0] from the controller within {self.first_reply_s:g} s "
+                                  "(no controller subscribed to the plant's outputs)")
+
     def run_lockstep(self, steps: int, y0=None, y_sp=None,
                      before_step: Callable[[int], None] | None = None) -> BridgeRun:
         """``before_step(k)`` is called before y[k] is first published (``neuroctl sil --kill-runtime``)."""
@@ -154,8 +171,10 @@ class PlantBridge:
             t = k * plant.ts  # the same expression as run_closed_loop's, so t is bit-identical
             if before_step is not None:
                 before_step(k)
-            tr.send("y", k, t, y, u_held)
             give_up = time.monotonic() + (self.first_reply_s if k == 0 else self.step_reply_s)
+            if k == 0:
+                self._await_controller(give_up)
+            tr.send("y", k, t, y, u_held)
             silent = 0
             while True:
                 sample = tr.recv(self.retry_s)

@@ -22,7 +22,7 @@ and Ray give the same figures, bit for bit.
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -68,15 +68,24 @@ class Result:
 # --- one worker's state: the core is loaded once per process and reset per scenario -----------
 
 _CACHE: dict[tuple, Any] = {}
+_SPECS: dict[str, Any] = {}
+
+
+def _spec(job: Job):
+    if job.plant_file not in _SPECS:
+        from neuroctl.runtime.plant_spec import load_plant_spec
+
+        _SPECS.clear()
+        _SPECS[job.plant_file] = load_plant_spec(job.plant_file)
+    return _SPECS[job.plant_file]
 
 
 def _core_and_spec(job: Job):
     key = (job.model, job.plant_file)
     if key not in _CACHE:
         from neuroctl.runtime.controller import ControllerCore
-        from neuroctl.runtime.plant_spec import load_plant_spec
 
-        spec = load_plant_spec(job.plant_file)
+        spec = _spec(job)
         _CACHE.clear()
         _CACHE[key] = (ControllerCore.from_manifest(job.model, spec), spec)
     return _CACHE[key]
@@ -233,35 +242,64 @@ def judge(sc: Scenario, spec, fig: dict[str, Any]) -> tuple[bool, list[dict[str,
 
 
 def run_scenario(sc: Scenario, job: Job) -> Result:
+    """One scenario, all of it in this process: the core-level run and, for a SIL one, the SIL run."""
+    result = core_part(sc, job)
+    return result if sc.transport == "core" else with_sil(sc, job, result, sil_part(sc, job))
+
+
+def core_part(sc: Scenario, job: Job) -> Result:
+    """The core-level closed loop of ``sc``, judged (a SIL scenario's verdict waits for ``with_sil``)."""
     import time
 
     core, spec = _core_and_spec(job)
     t0 = time.perf_counter()
     ys, yt, us, sp, fb, u_rest, counters = simulate(sc, core, spec, job.stale_timeout_s)
     fig = figures(sc, spec, yt, us, sp, fb, u_rest, counters)
-    extra: dict[str, Any] = {}
-    if sc.transport != "core":
-        fig["sil"], extra = _sil(sc, job, spec, ys, us)
     passed, checks, score = judge(sc, spec, fig)
-    return Result(sc.name, passed, fig, checks, score, yt, ys, us, sp, fb, u_rest,
-                  time.perf_counter() - t0, extra)
+    return Result(sc.name, passed, fig, checks, score, yt, ys, us, sp, fb, u_rest, time.perf_counter() - t0)
 
 
-def _sil(sc: Scenario, job: Job, spec, ys: np.ndarray, us: np.ndarray) -> tuple[dict, dict]:
-    """The same scenario as true SIL (the runtime over Zenoh or CAN); how far it is from the core run."""
+@dataclass
+class SilRun:
+    """What a true SIL run of a scenario gave: the trajectory as the plant saw it, and the link's counts."""
+
+    y: np.ndarray
+    u: np.ndarray
+    extra: dict[str, Any]
+    wall_s: float
+
+
+def sil_part(sc: Scenario, job: Job) -> SilRun:
+    """The same scenario as true SIL: the runtime over Zenoh (a ``neuroctl run`` process) or CAN.
+
+    Needs no controller core here: over Zenoh this process only steps the plant and waits on the
+    runtime process and the network, so the parallel runs keep it beside their CPU workers.
+    """
+    import time
+
     from neuroctl.sim_bridge.sil import run_sil
 
+    t0 = time.perf_counter()
+    spec = _spec(job)
     res = run_sil(with_dead_time(spec, sc.dead_time), job.plant_file, Path(job.model), sc.transport,
                   [list(sc.setpoint)], sc.steps, list(sc.y0), None if sc.gain is None else list(sc.gain),
                   seed=sc.seed, output_noise=None if sc.output_variance is None else list(sc.output_variance),
                   input_noise=None if sc.input_variance is None else list(sc.input_variance))
     traj, t = res.trajectories[0], res.report["transport"]
-    diff = float(max(np.max(np.abs(traj.u - us)), np.max(np.abs(traj.y - ys))))
     # Only the trajectory is a figure: message counts depend on the machine's load (a late reply
     # makes the bridge publish y[k] again, and the repeat is counted and dropped as designed).
     extra = {"steps_per_s": t["steps_per_s"][0], "republished": int(t["republished"]), "lost": int(t["lost"]),
              "rejected": int(t["rejected"])}
-    return {"transport": sc.transport, "max_abs_diff": _round(diff)}, extra
+    return SilRun(traj.y, traj.u, extra, time.perf_counter() - t0)
+
+
+def with_sil(sc: Scenario, job: Job, result: Result, sil: SilRun) -> Result:
+    """The SIL scenario's result: its core-level run, how far the SIL run is from it, and the verdict."""
+    diff = float(max(np.max(np.abs(sil.u - result.u)), np.max(np.abs(sil.y - result.y_meas))))
+    fig = {**result.figures, "sil": {"transport": sc.transport, "max_abs_diff": _round(diff)}}
+    passed, checks, score = judge(sc, _spec(job), fig)
+    return replace(result, passed=passed, figures=fig, checks=checks, score=score,
+                   wall_s=result.wall_s + sil.wall_s, extra=sil.extra)
 
 
 def _round(v: float) -> float:
@@ -314,19 +352,60 @@ def run_matrix(scenarios: list[Scenario], job: Job, *, workers: int = 1, ray_add
         for batch in _batches(scenarios, 1):
             take(_run_batch(batch, job))
     else:
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor, as_completed
-
-        # fork: the workers inherit the imported modules (no per-worker start-up of numpy and
-        # onnxruntime); the parent has opened no session or transport that a child could share.
-        ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
-        size = max(1, len([s for s in scenarios if s.transport == "core"]) // (workers * 8))
-        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-            futures = [pool.submit(_run_batch, b, job) for b in _batches(scenarios, size)]
-            for fut in as_completed(futures):
-                take(fut.result())
+        _run_pool(scenarios, job, workers, take)
     assert all(r is not None for r in results)
     return results  # type: ignore[return-value]
+
+
+def _run_core_parts(batch: list[tuple[int, Scenario]], job: Job) -> list[tuple[int, Result]]:
+    return [(i, core_part(sc, job)) for i, sc in batch]
+
+
+def _run_pool(scenarios: list[Scenario], job: Job, workers: int, take) -> None:
+    """``workers`` processes for the CPU work; the Zenoh SIL runs on threads here, beside them.
+
+    A Zenoh SIL run spends its time waiting: for its ``neuroctl run`` process to start, then on
+    each round trip.  Held in a worker, it left that worker's core idle for most of its wall
+    time (and the two of them, started first as the longest jobs, held both workers of a 2-core
+    run at once).  So its core-level twin goes to the workers like any other scenario, the SIL
+    run itself to one of at most ``workers`` threads of this process, started at once, and the
+    halves are put together here.  Threads, not forked helpers: a process forked after this one
+    has used Zenoh inherits a Zenoh that hangs, and the workers never touch Zenoh.  CAN SIL runs
+    in-process (the runtime's loop and the bridge are threads on one virtual bus): CPU work,
+    for the workers.
+    """
+    import multiprocessing as mp
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, ThreadPoolExecutor, wait
+
+    # fork: the workers inherit the imported modules (no per-worker start-up of numpy and
+    # onnxruntime); they open no Zenoh session (a forked one would inherit a dead runtime).
+    ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+    waiting = [i for i, sc in enumerate(scenarios) if sc.transport == "zenoh"]
+    rest = [i for i, sc in enumerate(scenarios) if sc.transport != "zenoh"]
+    size = max(1, len([i for i in rest if scenarios[i].transport == "core"]) // (workers * 8))
+    batches = [[(rest[j], scenarios[rest[j]]) for j, _ in b] for b in _batches([scenarios[i] for i in rest], size)]
+    halves: dict[int, dict[str, Any]] = {i: {} for i in waiting}
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool, \
+            ThreadPoolExecutor(max_workers=max(1, min(len(waiting), workers)), thread_name_prefix="sil") as sil:
+        # The workers are forked first (all at the first submit), before any thread here runs Zenoh.
+        kinds: dict[Any, tuple[str, int]] = {}
+        if waiting:
+            kinds[pool.submit(_run_core_parts, [(i, scenarios[i]) for i in waiting], job)] = ("core", -1)
+        kinds.update({pool.submit(_run_batch, b, job): ("batch", -1) for b in batches})
+        _spec(job)  # loaded once here, not raced for by the threads
+        kinds.update({sil.submit(sil_part, scenarios[i], job): ("sil", i) for i in waiting})
+        pending = set(kinds)
+        while pending:
+            done, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in done:
+                kind, i = kinds[fut]
+                if kind == "batch":
+                    take(fut.result())
+                    continue
+                for j, part in fut.result() if kind == "core" else [(i, fut.result())]:
+                    halves[j][kind] = part
+                    if len(halves[j]) == 2:
+                        take([(j, with_sil(scenarios[j], job, halves[j]["core"], halves[j]["sil"]))])
 
 
 def _run_ray(scenarios: list[Scenario], job: Job, address: str, workers: int, take) -> None:

@@ -8,6 +8,7 @@ end, on an error and on Ctrl-C.  ``neuroctl sil`` is the command-line face of ``
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -263,12 +264,11 @@ def _start_runtime(config, out_path, err_path):
     with open(out_path, "w") as out, open(err_path, "w") as err:
         return subprocess.Popen([sys.executable, "-m", "neuroctl", "run", "--config", str(config)],
                                 stdout=out, stderr=err, stdin=subprocess.DEVNULL, env=env,
-                                preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None)
+                                preexec_fn=_die_with_parent() if sys.platform.startswith("linux") else None)
 
 
 def _run_zenoh_once(tmp, i: int, deploy: dict, plant, spec, steps: int, y0, sp, link: LinkOptions,
                     kill_at: int | None = None):
-    import os
 
     import yaml
     from neuroctl.runtime.transport.zenoh_transport import ZenohTransport
@@ -276,13 +276,15 @@ def _run_zenoh_once(tmp, i: int, deploy: dict, plant, spec, steps: int, y0, sp, 
     from neuroctl.sim_bridge.bridge import BridgeError
 
     endpoint = f"tcp/127.0.0.1:{_free_port()}"
-    prefix = f"neuroctl/sil/{os.getpid()}-{i}"
+    prefix = f"neuroctl/sil/{_run_id()}-{i}"
     deploy = {**deploy, "transport": {"kind": "zenoh", "prefix": prefix, "listen": [endpoint],
                                       **_transport_extra(link)}}
     config = tmp / f"deploy_{i}.yaml"
     config.write_text(yaml.safe_dump(deploy, sort_keys=False))
-    _validate(deploy, config)
     out_path, err_path = tmp / f"runtime_{i}.out", tmp / f"runtime_{i}.err"
+    # The runtime checks the deploy file as it starts (that start-up is most of a short run's
+    # wall time, so the file is not checked here twice first); if it exits early, the check here
+    # names a mistake in what we generated, else its own last line says why.
     procs = [_start_runtime(config, out_path, err_path)]
 
     def kill_and_restart(k: int) -> None:
@@ -313,6 +315,7 @@ def _run_zenoh_once(tmp, i: int, deploy: dict, plant, spec, steps: int, y0, sp, 
                 why = _last_line(err_path)
                 if "Address already in use" in why:
                     raise _PortTaken from None
+                _validate(deploy, config)
                 raise UserError(f"the runtime exited (status {proc.returncode}) before the run ended: {why}") from None
             raise UserError(str(exc)) from None
         finally:
@@ -331,7 +334,6 @@ def _run_zenoh_once(tmp, i: int, deploy: dict, plant, spec, steps: int, y0, sp, 
 def _run_can(tmp, i: int, deploy: dict, new_plant, spec, steps: int, y0, sp, link: LinkOptions):
     """The runtime's loop in a thread and the bridge here, on one in-process python-can virtual bus."""
     plant = new_plant()
-    import os
     import threading
 
     from neuroctl.runtime.loop import build_loop
@@ -339,7 +341,7 @@ def _run_can(tmp, i: int, deploy: dict, new_plant, spec, steps: int, y0, sp, lin
     from neuroctl.runtime.yamlconf import UserError
     from neuroctl.sim_bridge.bridge import BridgeError
 
-    channel = f"neuroctl-sil-{os.getpid()}-{i}"
+    channel = f"neuroctl-sil-{_run_id()}-{i}"  # python-can's virtual channels are process-wide
     deploy = {**deploy, "transport": {"kind": "can", "interface": "virtual", "channel": channel,
                                       "fd": link.can_fd, **_transport_extra(link)}}
     cfg = _validate(deploy, tmp / f"deploy_{i}.yaml")
@@ -418,6 +420,16 @@ def _transport_figures(kind: str, details: list[dict]) -> dict:
     }
 
 
+_RUNS = itertools.count()
+
+
+def _run_id() -> str:
+    """This process and a number of its own: runs on threads of one process never share a key or bus."""
+    import os
+
+    return f"{os.getpid()}-{next(_RUNS)}"
+
+
 def _free_port() -> int:
     import socket
 
@@ -426,15 +438,21 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def _die_with_parent() -> None:
-    """In the child, before exec: get SIGTERM if this process dies, even by SIGKILL (Linux)."""
+def _die_with_parent():
+    """A preexec_fn (Linux): the child gets SIGTERM if this process dies, even by SIGKILL.
+
+    Resolved here, before the fork: the forked child runs no import (this process may have other
+    threads, certify's SIL runs among them).  The signal comes when the *thread* that started the
+    child ends; each SIL run stops its runtime before its thread ends.
+    """
     import ctypes
     import signal
 
     try:
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG = 1
+        prctl = ctypes.CDLL("libc.so.6", use_errno=True).prctl
     except (OSError, AttributeError):
-        pass
+        return None
+    return lambda: prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG = 1
 
 
 def _stop_process(proc, timeout_s: float = 10.0) -> None:

@@ -81,11 +81,17 @@ def test_default_matrix_has_at_least_100_scenarios_on_every_shipped_plant():
 
 
 def test_results_do_not_depend_on_the_workers_and_a_rerun_repeats_them(tmp_path: Path):
-    scenarios = small_matrix(tmp_path)
+    # With a Zenoh SIL run: in a pool its core-level twin and the SIL run go separate ways.
+    data = {**SMALL, "matrix": {**SMALL["matrix"], "sil": {"zenoh": 1, "can": 0}}}
+    scenarios = small_matrix(tmp_path, data)
+    assert [s.transport for s in scenarios].count("zenoh") == 1
     job = Job(str(integral()), str(SISO_YAML), 3.0)
     one = records(run_matrix(scenarios, job, workers=1))
     two = records(run_matrix(scenarios, job, workers=2))
-    assert one == two == records(run_matrix(scenarios, job, workers=1))
+    assert one == two and [r["name"] for r in one] == [s.name for s in scenarios]
+    assert next(r for r in two if r["name"].startswith("sil_zenoh"))["sil"]["max_abs_diff"] == 0.0
+    core = [s for s in scenarios if s.transport == "core"]
+    assert records(run_matrix(core, job, workers=1)) == [r for r in one if not r["name"].startswith("sil_")]
     assert all(r["passed"] for r in one), [r for r in one if not r["passed"]]
 
 
