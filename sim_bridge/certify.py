@@ -329,10 +329,14 @@ def _cost(sc: Scenario) -> float:
 
 
 def _batches(scenarios: list[Scenario], size: int) -> list[list[tuple[int, Scenario]]]:
+    """The costly first: each Zenoh SIL run alone, the CAN ones together (a process imports python-can
+    and the DBC once, ~0.3 s), then the core-level runs ``size`` at a time."""
     order = sorted(range(len(scenarios)), key=lambda i: -_cost(scenarios[i]))
-    sil = [[(i, scenarios[i])] for i in order if scenarios[i].transport != "core"]
+    zenoh = [[(i, scenarios[i])] for i in order if scenarios[i].transport == "zenoh"]
+    can = [[(i, scenarios[i]) for i in order if scenarios[i].transport == "can"]]
     core = [i for i in order if scenarios[i].transport == "core"]
-    return sil + [[(i, scenarios[i]) for i in core[j:j + size]] for j in range(0, len(core), size)]
+    return zenoh + [b for b in can if b] + [[(i, scenarios[i]) for i in core[j:j + size]]
+                                             for j in range(0, len(core), size)]
 
 
 def run_matrix(scenarios: list[Scenario], job: Job, *, workers: int = 1, ray_address: str | None = None,
