@@ -108,7 +108,8 @@ class _VersionAction(argparse.Action):
                          help=help or "show the version and exit")
 
     def __call__(self, parser, namespace, values, option_string=None) -> None:
-        parser.exit(message=f"neuroctl {version()}\n")
+        print(f"neuroctl {version()}")  # on stdout, as argparse's own version action does
+        parser.exit()
 
 
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
