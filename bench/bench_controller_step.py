@@ -17,12 +17,8 @@ import sys
 import tempfile
 from pathlib import Path
 
-import numpy as np
-
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from neuroctl.bench.common import time_calls  # noqa: E402
-from neuroctl.runtime.controller import ControllerCore  # noqa: E402
 
 
 def build_models(folder: Path) -> list[Path]:
@@ -68,38 +64,13 @@ def build_models(folder: Path) -> list[Path]:
     return paths
 
 
-def bench(model: Path, steps: int, block: int = 500) -> dict:
-    core = ControllerCore.from_manifest(model)
-    m = core.manifest
-    core.reset(np.full(m.n_u, 0.5 * (m.u_min + m.u_max)))
-    sess = core._sess  # the very session the core uses, so both sides run the same graph
-    x = np.zeros((1, m.features.window, m.features.width), np.float32)
-    feed, names = {m.input_name: x}, [m.output_name]
-    rng = np.random.default_rng(0)
-    ys = rng.normal(size=(1024, m.n_y))
-    sp = np.ones(m.n_y)
-    k = [0]
+def bench(model: Path, steps: int) -> dict:
+    """``neuroctl bench``'s step measurement (bench/step.py), as (median, p99) pairs in microseconds."""
+    from neuroctl.bench.step import measure
 
-    def step():
-        i = k[0] = k[0] + 1
-        core.update(ys[i & 1023], sp, float(i))
-
-    def bare():
-        sess.run(names, feed)
-
-    for _ in range(2000):  # warm both paths (allocator, caches, branch predictors)
-        step()
-        bare()
-    t_core, t_bare = [], []
-    for _ in range(max(1, steps // block)):
-        t_core += time_calls(step, block)
-        t_bare += time_calls(bare, block)
-    stats = {}
-    for label, ts in (("bare", t_bare), ("core", t_core)):
-        a = np.array(ts) / 1e3
-        stats[label] = (float(np.median(a)), float(np.percentile(a, 99)))
-    return {"model": model.name, "steps": len(t_core), **stats,
-            "ratio": stats["core"][0] / stats["bare"][0], "overhead_us": stats["core"][0] - stats["bare"][0]}
+    res = measure(model, steps)
+    stats = {k: (res[k]["median_us"], res[k]["p99_us"]) for k in ("bare", "core")}
+    return {"model": model.name, **stats, "ratio": res["ratio"], "overhead_us": stats["core"][0] - stats["bare"][0]}
 
 
 def main() -> int:

@@ -92,16 +92,23 @@ def test_paper_defaults_are_the_published_values():
     assert (PAPER.episodes, PAPER.episode_steps, PAPER.hold_steps) == (500, 200, 5)
 
 
-def test_bias_free_increment_actor_is_exactly_zero_at_zero_error():
+def random_bias_free_actor(cfg):
+    """The column's actor under ``cfg`` with every weight drawn from N(0, 1), and its features."""
     from neuroctl.runtime.plant_spec import load_plant_spec
 
-    cfg = PRESETS["distillation"]
     spec = load_plant_spec("distillation")
     fs = cfg.features(spec)
     lo, hi = action_bounds(spec, cfg.task())
     actor, _ = build_networks(cfg, spec, fs, lo, hi)
     for p in actor.net.parameters():
         torch.nn.init.normal_(p)
+    return actor, fs
+
+
+def test_bias_free_increment_actor_is_exactly_zero_at_zero_error():
+
+    cfg = PRESETS["distillation"]
+    actor, fs = random_bias_free_actor(cfg)
     w = torch.randn(8, fs.window, fs.width) * 10
     e = [i for i, s in enumerate(fs.signals) if s == "e"][0] * 2
     w[:, :, e:e + 2] = 0.0                                  # any level, input and set point; no error
@@ -111,16 +118,10 @@ def test_bias_free_increment_actor_is_exactly_zero_at_zero_error():
 
 
 def test_moves_made_view_is_zero_at_rest_and_sees_the_moves():
-    from neuroctl.runtime.plant_spec import load_plant_spec
 
     cfg = replace(PRESETS["distillation"], window=5, actor_signals=("e", "du"))
     cfg.check()
-    spec = load_plant_spec("distillation")
-    fs = cfg.features(spec)
-    lo, hi = action_bounds(spec, cfg.task())
-    actor, _ = build_networks(cfg, spec, fs, lo, hi)
-    for p in actor.net.parameters():
-        torch.nn.init.normal_(p)
+    actor, fs = random_bias_free_actor(cfg)
     e = [i for i, s in enumerate(fs.signals) if s == "e"][0] * 2
     u = [i for i, s in enumerate(fs.signals) if s == "u_prev"][0] * 2
     w = torch.randn(8, fs.window, fs.width) * 10
