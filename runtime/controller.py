@@ -151,12 +151,7 @@ class ControllerCore:
 
     def reset(self, u0) -> None:
         """Start a run from rest with ``u0`` applied before the first sample; counters restart."""
-        u0 = np.asarray(u0, float).reshape(-1)
-        if u0.shape != (self.n_u,) or not np.all(np.isfinite(u0)):
-            raise ValueError(f"u0 must be {self.n_u} finite numbers, got {u0.tolist()}")
-        self._u = u0.tolist()
-        self.history.reset()
-        self._model.reset()
+        self._restart_from(u0, "u0")
         self.counters = CoreCounters()
         self.mode, self.fallback_reason, self.last_t, self.last_raw = "model", None, None, None
         self._have_y = self._have_sp = False
@@ -168,9 +163,13 @@ class ControllerCore:
         value, so both the rate limit and the model start from what the actuator really holds.
         Outside the bounds it is kept as is: the bounds win at the next limit (as after a reset).
         """
-        u = np.asarray(u_applied, float).reshape(-1)
+        self._restart_from(u_applied, "u_applied")
+
+    def _restart_from(self, u_prev, name: str) -> None:
+        """u[k-1] := ``u_prev`` (checked), with an empty history and the model's state cleared."""
+        u = np.asarray(u_prev, float).reshape(-1)
         if u.shape != (self.n_u,) or not np.all(np.isfinite(u)):
-            raise ValueError(f"u_applied must be {self.n_u} finite numbers, got {u.tolist()}")
+            raise ValueError(f"{name} must be {self.n_u} finite numbers, got {u.tolist()}")
         self._u = u.tolist()
         self.history.reset()
         self._model.reset()

@@ -149,13 +149,14 @@ def _eval_steps(spec, budget: Budget) -> int:
 
 def _train_lstmsnn(job: JobSpec, spec, work: Path) -> tuple[Path, dict]:
     from neuroctl.trainer.imitation.train import Hyperparameters, train_imitation
-    from neuroctl.trainer.mpc_data import generate, save_dataset
+    from neuroctl.trainer.mpc_data import DEFAULT_OUTPUT_VARIANCE, generate, save_dataset
 
     data = []
     for i, profile in enumerate(PROFILES):
         path = work / f"{spec.name}_{profile}.npz"
-        noise = {"output_variance": PROFILE_OUTPUT_VARIANCE[profile]} if profile in PROFILE_OUTPUT_VARIANCE else {}
-        save_dataset(path, generate(spec, profile, job.budget.samples, seed=job.seed * 10 + i + 1, **noise))
+        variance = PROFILE_OUTPUT_VARIANCE.get(profile, DEFAULT_OUTPUT_VARIANCE)
+        save_dataset(path, generate(spec, profile, job.budget.samples, seed=job.seed * 10 + i + 1,
+                                    output_variance=variance))
         data.append(str(path))
     epochs = job.budget.epochs or IMITATION_EPOCHS
     hp = Hyperparameters.for_arch("lstmsnn", seed=job.seed, epochs=epochs, batch_size=IMITATION_BATCH)
