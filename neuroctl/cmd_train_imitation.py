@@ -51,6 +51,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "states, states / outputs + 1, so that the window spans the dead time)")
     p.add_argument("--batch-size", type=int, default=None, help="minibatch size (default 512)")
     p.add_argument("--lr", type=float, default=None, help="learning rate (default from the hyperparameters)")
+    p.add_argument("--setpoint-history-erase", type=float, default=None, metavar="FRACTION",
+                   help="train on this fraction of the windows with their past set points replaced by the "
+                        "present one (default 0; 0.5 for a plant of one's own, docs/own-plant.md): the model then "
+                        "acts on the error as the MPC does, also at start-up with the set point away from the output")
     p.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"),
                    help="auto: CUDA if available, else CPU (default)")
     p.add_argument("--stateful", action="store_true",
@@ -62,7 +66,7 @@ def command_line(args: argparse.Namespace) -> str:
     parts = ["neuroctl", "train", "imitation", "--arch", args.arch, "--plant", args.plant, "--data", *args.data,
              "--out", args.out, "--seed", str(args.seed)]
     for flag, value in (("--epochs", args.epochs), ("--window", args.window), ("--batch-size", args.batch_size),
-                        ("--lr", args.lr)):
+                        ("--lr", args.lr), ("--setpoint-history-erase", args.setpoint_history_erase)):
         if value is not None:
             parts += [flag, str(value)]
     parts += ["--device", args.device]
@@ -79,6 +83,9 @@ def main(args: argparse.Namespace) -> int:
             raise UserError(f"{flag} must be >= 1, got {value}")
     if args.lr is not None and not args.lr > 0:
         raise UserError(f"--lr must be > 0, got {args.lr}")
+    erase = args.setpoint_history_erase
+    if erase is not None and not 0.0 <= erase <= 1.0:
+        raise UserError(f"--setpoint-history-erase must be a fraction in [0, 1], got {erase}")
     if not args.out.endswith(".onnx"):
         raise UserError(f"--out must name an .onnx file, got {args.out!r}")
 
@@ -86,7 +93,7 @@ def main(args: argparse.Namespace) -> int:
     from neuroctl.trainer.imitation.train import Hyperparameters, train_imitation
 
     hp = Hyperparameters.for_arch(args.arch, seed=args.seed, window=args.window, epochs=args.epochs,
-                                  batch_size=args.batch_size, lr=args.lr)
+                                  batch_size=args.batch_size, lr=args.lr, setpoint_history_erase=erase)
     res = train_imitation(args.arch, args.plant, args.data, args.out, hp, args.device, command_line(args),
                           stateful=args.stateful, progress=progress(args))
     rmse = ", ".join(f"{v:.4g}" for v in res["validation_rmse_action_units"])

@@ -197,3 +197,21 @@ def test_lstmsnn_window_spans_the_dead_time_and_early_stopping_waits():
     assert default_window("nn", parse_plant_spec(data, "d8.yaml")) == 1
     hp = Hyperparameters.for_arch("lstmsnn", epochs=20)
     assert hp.patience >= 4 and hp.min_epoch_fraction * hp.epochs >= 10 and hp.censor_at_limits
+
+
+def test_setpoint_history_erase_keeps_the_present_and_rewrites_only_past_set_points():
+    from neuroctl.trainer.imitation.train import erase_setpoint_history
+
+    spec = FeatureSpec(signals=("u_prev", "y", "y_sp", "e"), window=4, n_u=1, n_y=1, ts=1.0)
+    rng = np.random.default_rng(3)
+    u, y, sp = rng.normal(size=(3, 2000, 4, 1))
+    x = np.concatenate([u, y, sp, sp - y], axis=-1)
+    out = erase_setpoint_history(spec, x, 0.5, seed=7)
+    changed = np.any(out != x, axis=(1, 2))
+    assert 0.45 < changed.mean() < 0.55                       # about the fraction asked for
+    assert np.array_equal(out[:, -1], x[:, -1])               # the present row is never touched
+    assert np.array_equal(out[:, :, :2], x[:, :, :2])         # nor the inputs and outputs
+    assert np.all(out[changed, :, 2] == out[changed, -1:, 2])  # past set points = the present one
+    assert np.allclose(out[:, :, 3], out[:, :, 2] - out[:, :, 1])  # and the error follows
+    assert np.array_equal(erase_setpoint_history(spec, x, 0.5, seed=7), out)  # seeded
+    assert erase_setpoint_history(spec, x, 0.0, seed=7) is x

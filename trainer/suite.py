@@ -55,6 +55,19 @@ PROFILES = ("jump", "sine", "sine_and_jump")
 PROFILE_OUTPUT_VARIANCE = {"jump": 0.0}     # the others: mpc-data's default
 IMITATION_EPOCHS = 20                       # when --epochs is not given
 IMITATION_BATCH = 128                       # 4x the optimiser steps of the default 512 per epoch
+# Half the windows see only the present set point (trainer.imitation.train.erase_setpoint_history):
+# every eval run starts at rest with the set point already away from the output, a window the
+# model otherwise never met in training, and its first moves there were timid.
+IMITATION_SETPOINT_HISTORY_ERASE = 0.5
+
+
+def recipe(algo: str) -> dict:
+    """The suite's fixed training choices for ``algo``; part of a job's key, so a result made
+    with another recipe is not reused."""
+    if algo != "lstmsnn":
+        return {}
+    return {"output_variance": PROFILE_OUTPUT_VARIANCE, "epochs": IMITATION_EPOCHS, "batch": IMITATION_BATCH,
+            "setpoint_history_erase": IMITATION_SETPOINT_HISTORY_ERASE}
 
 
 # -- the suite file ----------------------------------------------------------------------------
@@ -133,7 +146,8 @@ class JobSpec:
         """What the result depends on: a finished result with the same key is reused."""
         text = json.dumps({"algo": self.algo, "plant": asdict(self.plant) | {"path": Path(self.plant.path).name},
                            "plant_sha256": hashlib.sha256(Path(self.plant.path).read_bytes()).hexdigest(),
-                           "seed": self.seed, "budget": asdict(self.budget)}, sort_keys=True)
+                           "seed": self.seed, "budget": asdict(self.budget), "recipe": recipe(self.algo)},
+                          sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
     @property
@@ -159,11 +173,13 @@ def _train_lstmsnn(job: JobSpec, spec, work: Path) -> tuple[Path, dict]:
                                     output_variance=variance))
         data.append(str(path))
     epochs = job.budget.epochs or IMITATION_EPOCHS
-    hp = Hyperparameters.for_arch("lstmsnn", seed=job.seed, epochs=epochs, batch_size=IMITATION_BATCH)
+    hp = Hyperparameters.for_arch("lstmsnn", seed=job.seed, epochs=epochs, batch_size=IMITATION_BATCH,
+                                  setpoint_history_erase=IMITATION_SETPOINT_HISTORY_ERASE)
     out = work / f"{spec.name}_lstmsnn.onnx"
     command = (f"neuroctl suite run {job.plant.name}: neuroctl mpc-data --samples {job.budget.samples} (x3 profiles,"
                f" jump with --output-noise 0); neuroctl train imitation --arch lstmsnn --seed {job.seed}"
-               f" --epochs {epochs} --batch-size {IMITATION_BATCH}")
+               f" --epochs {epochs} --batch-size {IMITATION_BATCH}"
+               f" --setpoint-history-erase {IMITATION_SETPOINT_HISTORY_ERASE}")
     res = train_imitation("lstmsnn", job.plant.path, data, str(out), hp, "cpu", command)
     for d in data:  # the data sets are reproducible from the seed; keep the result folder small
         Path(d).unlink()

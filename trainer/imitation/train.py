@@ -65,6 +65,13 @@ class Hyperparameters:
     # measurement noise at rest; docs/imitation.md ("Why the loss weighting") gives why and its effect.
     sample_weighting: str = "none"
     linear_path_lr_scale: float = 0.1  # LSTMSNN only: learning rate of the ridge-initialised block
+    # Fraction of training windows whose past set points are replaced by the present one.  The
+    # MPC teacher's move depends on its state and the present set point only, never on earlier
+    # set points, so such a window keeps its target.  Without it the model learns to act on the
+    # set point's *change* (it coincides with the error in the data) and is timid wherever an
+    # error comes without one: at start-up with the set point already away from the output (every
+    # eval run, a restarted device), and after a disturbance.
+    setpoint_history_erase: float = 0.0
 
     @classmethod
     def for_arch(cls, arch: str, **overrides) -> Hyperparameters:
@@ -144,6 +151,28 @@ def censored_error(pred: torch.Tensor, target: torch.Tensor, sign: torch.Tensor 
         return err
     err = torch.where(sign > 0, torch.clamp(err, max=0.0), err)
     return torch.where(sign < 0, torch.clamp(err, min=0.0), err)
+
+
+def erase_setpoint_history(spec: FeatureSpec, x: np.ndarray, fraction: float, seed: int) -> np.ndarray:
+    """Copy of windows ``x`` (N, W, width) in which ``fraction`` of them, drawn with ``seed``, hold
+    their last row's set point on every row ("e" rows follow: e[j] = y_sp[k] - y[j])."""
+    if fraction <= 0.0 or "y_sp" not in spec.signals:
+        return x
+    if "e_int" in spec.signals:
+        raise ValueError("setpoint_history_erase cannot rewrite an integrated error (signal 'e_int')")
+    cols, start = {}, 0
+    for name in spec.signals:
+        cols[name] = slice(start, start + spec.width_of(name))
+        start += spec.width_of(name)
+    pick = np.random.default_rng(seed).random(len(x)) < fraction
+    out = x.copy()
+    sp_now = out[pick, -1:, cols["y_sp"]]
+    out[pick, :, cols["y_sp"]] = sp_now
+    if "e" in cols:
+        if "y" not in cols:
+            raise ValueError("setpoint_history_erase needs signal 'y' beside 'e'")
+        out[pick, :, cols["e"]] = sp_now - out[pick, :, cols["y"]]
+    return out
 
 
 def sample_weights(actions: np.ndarray, scheme: str, rms: np.ndarray | None = None) -> np.ndarray:
@@ -339,6 +368,7 @@ def train_imitation(arch: str, plant_name: str, data: list[str], out: str, hp: H
     x_t, a_t, x_v, a_v, c_t, c_v = split(runs, spec, mod.ACTION_KIND, hp.val_fraction, plant)
     if not hp.censor_at_limits:
         c_t, c_v = np.zeros_like(c_t), np.zeros_like(c_v)
+    x_t = erase_setpoint_history(spec, x_t, hp.setpoint_history_erase, hp.seed + 1)
 
     policy = mod.build(plant.n_u, plant.n_y, window)
     policy.fit_normalisation(x_t, a_t)
