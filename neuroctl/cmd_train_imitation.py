@@ -55,6 +55,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="train on this fraction of the windows with their past set points replaced by the "
                         "present one (default 0; 0.5 for a plant of one's own, docs/own-plant.md): the model then "
                         "acts on the error as the MPC does, also at start-up with the set point away from the output")
+    p.add_argument("--dagger-rounds", type=int, default=None, metavar="N",
+                   help="DAgger rounds (default 0): N times during training the model drives the simulated plant "
+                        "and the MPC teacher's moves in the states it reaches join the training set "
+                        "(trainer/imitation/dagger.py)")
     p.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"),
                    help="auto: CUDA if available, else CPU (default)")
     p.add_argument("--stateful", action="store_true",
@@ -66,7 +70,8 @@ def command_line(args: argparse.Namespace) -> str:
     parts = ["neuroctl", "train", "imitation", "--arch", args.arch, "--plant", args.plant, "--data", *args.data,
              "--out", args.out, "--seed", str(args.seed)]
     for flag, value in (("--epochs", args.epochs), ("--window", args.window), ("--batch-size", args.batch_size),
-                        ("--lr", args.lr), ("--setpoint-history-erase", args.setpoint_history_erase)):
+                        ("--lr", args.lr), ("--setpoint-history-erase", args.setpoint_history_erase),
+                        ("--dagger-rounds", args.dagger_rounds)):
         if value is not None:
             parts += [flag, str(value)]
     parts += ["--device", args.device]
@@ -81,6 +86,8 @@ def main(args: argparse.Namespace) -> int:
     for flag, value in (("--epochs", args.epochs), ("--window", args.window), ("--batch-size", args.batch_size)):
         if value is not None and value < 1:
             raise UserError(f"{flag} must be >= 1, got {value}")
+    if args.dagger_rounds is not None and args.dagger_rounds < 0:
+        raise UserError(f"--dagger-rounds must be >= 0, got {args.dagger_rounds}")
     if args.lr is not None and not args.lr > 0:
         raise UserError(f"--lr must be > 0, got {args.lr}")
     erase = args.setpoint_history_erase
@@ -93,7 +100,11 @@ def main(args: argparse.Namespace) -> int:
     from neuroctl.trainer.imitation.train import Hyperparameters, train_imitation
 
     hp = Hyperparameters.for_arch(args.arch, seed=args.seed, window=args.window, epochs=args.epochs,
-                                  batch_size=args.batch_size, lr=args.lr, setpoint_history_erase=erase)
+                                  batch_size=args.batch_size, lr=args.lr, setpoint_history_erase=erase,
+                                  dagger_rounds=args.dagger_rounds)
+    if hp.dagger_rounds >= hp.epochs:
+        raise UserError(f"--dagger-rounds {hp.dagger_rounds} needs more epochs than rounds (epochs: {hp.epochs}): "
+                        "each round is followed by training on what it added")
     res = train_imitation(args.arch, args.plant, args.data, args.out, hp, args.device, command_line(args),
                           stateful=args.stateful, progress=progress(args))
     rmse = ", ".join(f"{v:.4g}" for v in res["validation_rmse_action_units"])

@@ -215,3 +215,47 @@ def test_setpoint_history_erase_keeps_the_present_and_rewrites_only_past_set_poi
     assert np.allclose(out[:, :, 3], out[:, :, 2] - out[:, :, 1])  # and the error follows
     assert np.array_equal(erase_setpoint_history(spec, x, 0.5, seed=7), out)  # seeded
     assert erase_setpoint_history(spec, x, 0.0, seed=7) is x
+
+
+def test_dagger_labels_the_states_the_student_reaches_with_the_teachers_moves(spec):
+    """One DAgger round with an untrained (zero) student: it never moves, so every window it
+    meets has u[k-1] at rest while the error stays; the teacher's label there is its move from
+    that state, which a fresh teacher given the same window's history must reproduce."""
+    import torch
+    from neuroctl.trainer.imitation import dagger
+    from neuroctl.trainer.mpc import MPC
+
+    features = FeatureSpec(signals=("u_prev", "y", "y_sp"), window=5, n_u=1, n_y=1, ts=spec.ts)
+    student = ARCHS["lstmsnn"].build(1, 1, 5)           # all weights zero: du = 0 everywhere
+    bounds = (np.asarray(spec.u_min), np.asarray(spec.u_max), np.asarray(spec.du_max))
+    x, a, c = dagger.collect(student, spec, features, seed=0, bounds=bounds)
+    steps = dagger.rollout_length(spec)
+    assert x.shape == (dagger.ROLLOUTS * steps, 5, 3) and a.shape == c.shape == (dagger.ROLLOUTS * steps, 1)
+    first = x[:steps]                                   # copy 0
+    assert np.all(first[:, :, 0] == first[0, 0, 0])     # the student never moved u
+    assert np.all(first[0] == first[0, -1])             # start-up window: padded with the first row
+    # The teacher's label at k, recomputed by a teacher that saw the same y and u history.
+    teacher = MPC(spec).setup()
+    teacher.reset(first[0, -1, :1])
+    for k in range(40):
+        move = teacher.update(first[k, -1, 1:2], first[k, -1, 2:3]) - first[k, -1, 0]
+        teacher.applied(first[k, -1, :1])
+        assert move == pytest.approx(a[k], abs=1e-9)
+    assert np.abs(a[:steps]).max() > 0                   # the error is there, so the teacher acts
+    with torch.no_grad():
+        assert float(torch.abs(student(torch.as_tensor(x[:100], dtype=torch.float32))).max()) == 0.0
+
+
+def test_training_with_dagger_rounds_records_them(mpc_data, spec, tmp_path):
+    from neuroctl.trainer.imitation.train import Hyperparameters, dagger_epochs, train_imitation
+
+    hp = Hyperparameters.for_arch("lstmsnn", epochs=3, dagger_rounds=1)
+    assert dagger_epochs(hp) == [2] and dagger_epochs(Hyperparameters(epochs=20, dagger_rounds=3)) == [5, 10, 15]
+    res = train_imitation("lstmsnn", PLANT, [mpc_data], str(tmp_path / "d.onnx"), hp, "cpu", progress=False)
+    assert res["dagger_windows"] > 0 and res["epochs_run"] == 3
+    manifest = json.loads((tmp_path / "d.manifest.json").read_text())
+    assert manifest["training"]["hyperparameters"]["dagger_rounds"] == 1
+    core = ControllerCore.from_manifest(tmp_path / "d.onnx", plant_spec=spec)
+    traj = run_closed_loop(Plant(spec), core, setpoint_schedule(2.0, 150, 1))
+    assert np.all(np.isfinite(traj.u))
+    assert run_metrics(traj, spec.u_min, spec.u_max, spec.du_max)["bound_violations"] == 0

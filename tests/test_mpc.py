@@ -142,3 +142,25 @@ def test_solver_extension_path_equals_the_osqp_wrapper_bit_for_bit(plant):
     assert np.array_equal(trajs[0].u, trajs[1].u) and np.array_equal(trajs[0].y, trajs[1].y)
     assert np.ptp(trajs[0].u) > 0  # the inputs moved: a loop that did nothing would pass too
     assert fast.stats() == slow.stats()
+
+
+def test_a_teacher_told_the_applied_input_tracks_the_plant_driven_by_another_controller():
+    """``MPC.applied``: the teacher labels moves in another controller's loop (DAgger); its
+    observer must follow the inputs really applied, or its labels are for a plant state that
+    does not exist."""
+    spec = load_plant_spec("siso")
+    rng = np.random.default_rng(0)
+    for told in (True, False):
+        plant = Plant(spec, seed=0)
+        y = plant.reset()[0]
+        teacher = MPC(spec).setup()
+        teacher.reset(plant.u_rest[0])
+        u = plant.u_rest[0].copy()
+        for _ in range(60):
+            teacher.update(y, [5.0])
+            u = np.clip(u + rng.uniform(-0.5, 0.5, size=1), spec.u_min, spec.u_max)   # someone else's input
+            if told:
+                teacher.applied(u)
+            y = plant.step(u)[0]
+        gap = np.abs(teacher.observer_state() - plant.x[0]).max()
+        assert (gap < 1e-9) if told else (gap > 1e-3)

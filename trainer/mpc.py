@@ -277,6 +277,13 @@ class MPC:
         self._xprev[:] = self._xnow
         return u
 
+    def applied(self, u: ArrayLike) -> None:
+        """The input actually applied at k was ``u``, not the one ``update`` returned: the observer
+        and the next rate and bound rows follow it.  (A teacher in the loop of another controller,
+        labelling what it would do from there: trainer.imitation.dagger.)"""
+        self._uprev[:] = np.broadcast_to(np.asarray(u, float), (self.n_u,))
+        self._up1 = float(self._uprev[0])
+
     # -- introspection ----------------------------------------------------------------------
     def observer_state(self) -> np.ndarray:
         """The model state the next prediction starts from, xhat[k] = A xhat[k-1] + B u[k-1]."""

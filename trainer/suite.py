@@ -59,6 +59,9 @@ IMITATION_BATCH = 128                       # 4x the optimiser steps of the defa
 # every eval run starts at rest with the set point already away from the output, a window the
 # model otherwise never met in training, and its first moves there were timid.
 IMITATION_SETPOINT_HISTORY_ERASE = 0.5
+# Three DAgger rounds (trainer.imitation.dagger): behaviour cloning alone left a limit cycle on
+# plants with long dead time and a tight rate limit, states its teacher's data never shows.
+IMITATION_DAGGER_ROUNDS = 3
 
 
 def recipe(algo: str) -> dict:
@@ -67,7 +70,7 @@ def recipe(algo: str) -> dict:
     if algo != "lstmsnn":
         return {}
     return {"output_variance": PROFILE_OUTPUT_VARIANCE, "epochs": IMITATION_EPOCHS, "batch": IMITATION_BATCH,
-            "setpoint_history_erase": IMITATION_SETPOINT_HISTORY_ERASE}
+            "setpoint_history_erase": IMITATION_SETPOINT_HISTORY_ERASE, "dagger_rounds": IMITATION_DAGGER_ROUNDS}
 
 
 # -- the suite file ----------------------------------------------------------------------------
@@ -174,16 +177,18 @@ def _train_lstmsnn(job: JobSpec, spec, work: Path) -> tuple[Path, dict]:
         data.append(str(path))
     epochs = job.budget.epochs or IMITATION_EPOCHS
     hp = Hyperparameters.for_arch("lstmsnn", seed=job.seed, epochs=epochs, batch_size=IMITATION_BATCH,
-                                  setpoint_history_erase=IMITATION_SETPOINT_HISTORY_ERASE)
+                                  setpoint_history_erase=IMITATION_SETPOINT_HISTORY_ERASE,
+                                  dagger_rounds=min(IMITATION_DAGGER_ROUNDS, epochs - 1))
     out = work / f"{spec.name}_lstmsnn.onnx"
     command = (f"neuroctl suite run {job.plant.name}: neuroctl mpc-data --samples {job.budget.samples} (x3 profiles,"
                f" jump with --output-noise 0); neuroctl train imitation --arch lstmsnn --seed {job.seed}"
                f" --epochs {epochs} --batch-size {IMITATION_BATCH}"
-               f" --setpoint-history-erase {IMITATION_SETPOINT_HISTORY_ERASE}")
+               f" --setpoint-history-erase {IMITATION_SETPOINT_HISTORY_ERASE}"
+               f" --dagger-rounds {hp.dagger_rounds}")
     res = train_imitation("lstmsnn", job.plant.path, data, str(out), hp, "cpu", command)
     for d in data:  # the data sets are reproducible from the seed; keep the result folder small
         Path(d).unlink()
-    return out, {"best_epoch": res["best_epoch"], "epochs_run": res["epochs_run"]}
+    return out, {k: res[k] for k in ("best_epoch", "epochs_run", "dagger_windows")}
 
 
 def _train_ddpg(job: JobSpec, spec, work: Path) -> tuple[Path, dict]:

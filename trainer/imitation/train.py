@@ -13,6 +13,7 @@ import copy
 import dataclasses
 import json
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from types import ModuleType
@@ -72,6 +73,10 @@ class Hyperparameters:
     # error comes without one: at start-up with the set point already away from the output (every
     # eval run, a restarted device), and after a disturbance.
     setpoint_history_erase: float = 0.0
+    # DAgger rounds (trainer.imitation.dagger): after epochs E/(R+1), 2E/(R+1), ... the student
+    # runs in closed loop on the simulator and the teacher's moves in the states it reaches join
+    # the training set; the model is then chosen among the epochs after the last round.
+    dagger_rounds: int = 0
 
     @classmethod
     def for_arch(cls, arch: str, **overrides) -> Hyperparameters:
@@ -137,11 +142,15 @@ def windows_and_actions(spec: FeatureSpec, run: Run, action_kind: str) -> tuple[
 def limit_signs(run: Run, u_min: np.ndarray, u_max: np.ndarray, du_max: np.ndarray) -> np.ndarray:
     """(T, n_u): +1 where the teacher's input sat at its upper limit (bound or u[k-1] + rate),
     -1 at its lower limit, 0 elsewhere.  There the teacher's move is censored by the limit."""
-    u_prev = np.vstack([run.u_init[None, :], run.u[:-1]])
-    tol = 1e-6 * (u_max - u_min)
+    return signs_at_limits(run.u, np.vstack([run.u_init[None, :], run.u[:-1]]), u_min, u_max, du_max)
+
+
+def signs_at_limits(u: np.ndarray, u_prev: np.ndarray, u_min, u_max, du_max) -> np.ndarray:
+    """``limit_signs`` of inputs ``u`` applied after ``u_prev`` (both (T, n_u))."""
+    tol = 1e-6 * (np.asarray(u_max) - np.asarray(u_min))
     hi = np.minimum(u_max, u_prev + du_max)
     lo = np.maximum(u_min, u_prev - du_max)
-    return np.where(run.u >= hi - tol, 1.0, 0.0) - np.where(run.u <= lo + tol, 1.0, 0.0)
+    return np.where(u >= hi - tol, 1.0, 0.0) - np.where(u <= lo + tol, 1.0, 0.0)
 
 
 def censored_error(pred: torch.Tensor, target: torch.Tensor, sign: torch.Tensor | None) -> torch.Tensor:
@@ -241,11 +250,23 @@ def _eval_loss(policy, x: torch.Tensor, t: torch.Tensor, w: torch.Tensor, c: tor
     return total / float(torch.sum(w)) / t.shape[1]
 
 
+def dagger_epochs(hp: Hyperparameters) -> list[int]:
+    """The epochs after which a DAgger round runs."""
+    return [round(hp.epochs * (i + 1) / (hp.dagger_rounds + 1)) for i in range(hp.dagger_rounds)]
+
+
 def fit(policy: torch.nn.Module, x_t: np.ndarray, a_t: np.ndarray, x_v: np.ndarray, a_v: np.ndarray,
         hp: Hyperparameters, device: torch.device, w_t: np.ndarray, w_v: np.ndarray, desc: str = "train",
-        c_t: np.ndarray | None = None, c_v: np.ndarray | None = None, progress: bool = True) -> dict:
+        c_t: np.ndarray | None = None, c_v: np.ndarray | None = None, progress: bool = True,
+        augment: Callable[[torch.nn.Module], tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] | None = None
+        ) -> dict:
     """Adam on (weighted, censored at the limits) MSE in normalised action units, early-stopped on the
-    validation loss; keeps the best."""
+    validation loss; keeps the best.
+
+    ``augment(policy)``, called after each of ``dagger_epochs(hp)``, returns more training windows,
+    targets, weights and limit signs (a DAgger round).  The best epoch is then looked for afresh,
+    and each epoch still takes as many minibatches as at the start (drawn from the grown set), so
+    the learning-rate schedule and the cost per epoch stay as planned."""
     policy.to(device)
     xt = torch.as_tensor(x_t, dtype=torch.float32, device=device)
     xv = torch.as_tensor(x_v, dtype=torch.float32, device=device)
@@ -269,6 +290,9 @@ def fit(policy: torch.nn.Module, x_t: np.ndarray, a_t: np.ndarray, x_v: np.ndarr
     gen = torch.Generator(device="cpu").manual_seed(hp.seed)
     history = {"epoch": [0], "train": [_eval_loss(policy, xt, tt, wt, ct)], "val": [_eval_loss(policy, xv, tv, wv, cv)]}
     best_val, best_state, best_epoch, stale = history["val"][0], copy.deepcopy(policy.state_dict()), 0, 0
+    rounds = dagger_epochs(hp) if augment is not None else []
+    no_stop_before = max([hp.min_epoch_fraction * hp.epochs] + [r + hp.patience for r in rounds])
+    added = 0
     bar = tqdm(range(1, hp.epochs + 1), desc=desc, unit="epoch", dynamic_ncols=True, disable=not progress)
     for epoch in bar:
         policy.train()
@@ -293,14 +317,27 @@ def fit(policy: torch.nn.Module, x_t: np.ndarray, a_t: np.ndarray, x_v: np.ndarr
             best_val, best_state, best_epoch, stale = val, copy.deepcopy(policy.state_dict()), epoch, 0
         else:
             stale += 1
-            if stale >= hp.patience and epoch >= hp.min_epoch_fraction * hp.epochs:
+            if stale >= hp.patience and epoch >= no_stop_before:
                 break
+        if epoch in rounds:
+            xt, tt, wt, ct = _grow(policy, augment(policy), xt, tt, wt, ct)
+            added = len(xt) - len(x_t)
+            best_val, stale = float("inf"), 0
     bar.total = bar.n  # early stopping ends the run before the epoch budget: so does the bar
     bar.refresh()
     bar.close()
     policy.load_state_dict(best_state)
     return {"history": history, "best_epoch": best_epoch, "epochs_run": history["epoch"][-1],
-            "best_val_loss": best_val}
+            "best_val_loss": best_val, "dagger_windows": added}
+
+
+def _grow(policy, new, xt, tt, wt, ct):
+    """The training tensors with a DAgger round's windows, targets, weights (scaled as the
+    training set's) and signs appended."""
+    x, a, w, c = (torch.as_tensor(v, dtype=torch.float32, device=xt.device) for v in new)
+    ct = torch.zeros_like(tt) if ct is None else ct
+    return (torch.cat([xt, x]), torch.cat([tt, policy.normalised_action(a)]),
+            torch.cat([wt, w]), torch.cat([ct, c]))
 
 
 LOSS_TEXT = {"none": "MSE on normalised actions",
@@ -335,6 +372,24 @@ def plot_losses(history: dict, path: Path, title: str, ylabel: str) -> None:
 
 def loss_plot_path(out: Path) -> Path:
     return out.with_name(out.stem + ".loss.png")
+
+
+def _dagger_round(plant: PlantSpec, spec: FeatureSpec, hp: Hyperparameters, run: Run, rms: np.ndarray,
+                  weight_scale: float):
+    """``fit``'s ``augment``: one DAgger round per call, each with its own seed."""
+    from neuroctl.trainer.imitation.dagger import collect
+
+    mpc = run.meta.get("mpc", {})
+    bounds = tuple(np.asarray(mpc.get(k, getattr(plant, k)), float) for k in ("u_min", "u_max", "du_max"))
+    calls = iter(range(hp.dagger_rounds))
+
+    def augment(policy):
+        x, a, c = collect(policy, plant, spec, seed=hp.seed * 1000 + next(calls), bounds=bounds)
+        policy.train()
+        if not hp.censor_at_limits:
+            c = np.zeros_like(c)
+        return x, a, sample_weights(a, hp.sample_weighting, rms) / weight_scale, c
+    return augment
 
 
 def train_imitation(arch: str, plant_name: str, data: list[str], out: str, hp: Hyperparameters,
@@ -379,8 +434,12 @@ def train_imitation(arch: str, plant_name: str, data: list[str], out: str, hp: H
     if hasattr(policy, "init_linear_path"):
         extra["linear_path_r2"] = policy.init_linear_path(x_t, a_t, w_t, c_t)
     extra["samples_at_limits"] = int(np.count_nonzero(np.any(c_t != 0, axis=1)))
+    augment = None
+    if hp.dagger_rounds > 0:
+        augment = _dagger_round(plant, spec, hp, runs[0], rms, float(np.mean(w_t)))
     result = fit(policy, x_t, a_t, x_v, a_v, hp, device, w_t, w_v, desc=f"{arch} {plant.name}", c_t=c_t, c_v=c_v,
-                 progress=progress)
+                 progress=progress, augment=augment)
+    extra["dagger_windows"] = result["dagger_windows"]
     policy.to("cpu")
 
     with torch.no_grad():
