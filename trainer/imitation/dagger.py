@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 import torch
-from neuroctl.runtime.features import FeatureSpec, windows_from_log
+from neuroctl.runtime.features import FeatureSpec, History, windows_from_log
 from neuroctl.runtime.limits import limit
 from neuroctl.runtime.plant_spec import PlantSpec
 from neuroctl.trainer.imitation.train import signs_at_limits
@@ -65,15 +65,10 @@ def collect(policy: torch.nn.Module, plant: PlantSpec, spec: FeatureSpec, seed: 
         t.reset(u0)
     policy.eval()
     device = next(policy.parameters()).device
-    rows = np.zeros((ROLLOUTS, spec.window, spec.width), dtype=np.float32)
+    histories = [History(spec) for _ in range(ROLLOUTS)]       # the runtime's own window, per copy
     ys, us, targets = (np.empty((steps, ROLLOUTS, n)) for n in (plant.n_y, n_u, n_u))
     for k in range(steps):
-        row = np.concatenate([u_prev, y, y_sp[k]], axis=1)
-        if k == 0:
-            rows[:] = row[:, None, :]
-        else:
-            rows[:, :-1] = rows[:, 1:]
-            rows[:, -1] = row
+        rows = np.concatenate([h.push(y[i], y_sp[k, i], u_prev[i]) for i, h in enumerate(histories)])
         du = policy(torch.from_numpy(rows).to(device)).cpu().numpy().astype(float)
         u = limit(u_prev + du, u_prev, plant.u_min, plant.u_max, plant.du_max)
         for i, teacher in enumerate(teachers):
