@@ -34,6 +34,10 @@ example:
       --out exported_models/paper_machine_lstmsnn.onnx
   neuroctl train imitation --arch lstmsnn_inc --plant paper_machine --data data/pm_*.npz \\
       --out out/pm_lstmsnn_inc.onnx --stateful
+
+a plant of your own, where the teacher's bounds are active (docs/own-plant.md, docs/generality.md):
+  neuroctl train imitation --arch lstmsnn --plant hx.yaml --data data/hx_*.npz --epochs 20 \\
+      --batch-size 128 --setpoint-history-erase 0.5 --dagger-rounds 3 --out models/hx_lstmsnn.onnx
 """
 
 ARCH_CHOICES = ("lstmsnn", "nn", "lstm", "lstmsnn_inc")
