@@ -246,15 +246,24 @@ def test_dagger_labels_the_states_the_student_reaches_with_the_teachers_moves(sp
         assert float(torch.abs(student(torch.as_tensor(x[:100], dtype=torch.float32))).max()) == 0.0
 
 
-def test_training_with_dagger_rounds_records_them(mpc_data, spec, tmp_path):
-    from neuroctl.trainer.imitation.train import Hyperparameters, dagger_epochs, train_imitation
+def test_the_own_plant_recipe_via_cli_records_dagger_and_erasing(mpc_data, spec, tmp_path, capsys):
+    """docs/own-plant.md's flags, on a tiny budget: both are recorded and the rounds really ran."""
+    from neuroctl.trainer.imitation.train import Hyperparameters, dagger_epochs
 
-    hp = Hyperparameters.for_arch("lstmsnn", epochs=3, dagger_rounds=1)
-    assert dagger_epochs(hp) == [2] and dagger_epochs(Hyperparameters(epochs=20, dagger_rounds=3)) == [5, 10, 15]
-    res = train_imitation("lstmsnn", PLANT, [mpc_data], str(tmp_path / "d.onnx"), hp, "cpu", progress=False)
-    assert res["dagger_windows"] > 0 and res["epochs_run"] == 3
+    assert dagger_epochs(Hyperparameters(epochs=20, dagger_rounds=3)) == [5, 10, 15]
+    out = tmp_path / "d.onnx"
+    assert cli(["train", "imitation", "--arch", "lstmsnn", "--plant", PLANT, "--data", mpc_data, "--out", str(out),
+                "--epochs", "3", "--setpoint-history-erase", "0.5", "--dagger-rounds", "1", "--quiet"]) == 0
     manifest = json.loads((tmp_path / "d.manifest.json").read_text())
-    assert manifest["training"]["hyperparameters"]["dagger_rounds"] == 1
+    tr = manifest["training"]
+    assert tr["hyperparameters"]["dagger_rounds"] == 1 and tr["hyperparameters"]["setpoint_history_erase"] == 0.5
+    assert "--setpoint-history-erase 0.5 --dagger-rounds 1" in tr["command"]
+    assert tr["metrics"]["dagger_windows"] > 0 and tr["metrics"]["epochs_run"] == 3
+    for bad in (["--setpoint-history-erase", "1.5"], ["--dagger-rounds", "3"]):
+        capsys.readouterr()
+        assert _train("lstmsnn", [mpc_data], tmp_path / "x.onnx", *bad) == 2
+        err = capsys.readouterr().err
+        assert bad[0] in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
     core = ControllerCore.from_manifest(tmp_path / "d.onnx", plant_spec=spec)
     traj = run_closed_loop(Plant(spec), core, setpoint_schedule(2.0, 150, 1))
     assert np.all(np.isfinite(traj.u))
