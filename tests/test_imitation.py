@@ -268,37 +268,3 @@ def test_the_own_plant_recipe_via_cli_records_dagger_and_erasing(mpc_data, spec,
     traj = run_closed_loop(Plant(spec), core, setpoint_schedule(2.0, 150, 1))
     assert np.all(np.isfinite(traj.u))
     assert run_metrics(traj, spec.u_min, spec.u_max, spec.du_max)["bound_violations"] == 0
-
-
-def test_tracking_cost_of_a_student_that_never_moves_is_the_set_points_distance_from_rest(spec):
-    from neuroctl.trainer.imitation import dagger
-
-    features = FeatureSpec(signals=("u_prev", "y", "y_sp"), window=5, n_u=1, n_y=1, ts=spec.ts)
-    student = ARCHS["lstmsnn"].build(1, 1, 5)            # all weights zero: du = 0, y stays at y0
-    _, _, y_sp, _, _ = dagger._rollout(student, spec, features, 4, None)
-    expected = np.mean(((spec.y0[0] - y_sp[..., 0]) / (spec.y_max[0] - spec.y_min[0])) ** 2)
-    assert dagger.tracking_cost(student, spec, features, seed=4) == pytest.approx(expected, rel=1e-12)
-    assert expected > 0
-
-
-def test_closed_loop_selection_exports_the_epoch_of_least_cost_after_the_last_round(mpc_data, spec):
-    import torch
-    from neuroctl.trainer.imitation.train import Hyperparameters, fit, load_runs, split
-
-    features = FeatureSpec(signals=("u_prev", "y", "y_sp"), window=5, n_u=1, n_y=1, ts=spec.ts)
-    runs = load_runs([mpc_data], spec, 5, 0.1)
-    x_t, a_t, x_v, a_v = split(runs, features, "increment", 0.1)
-    policy = ARCHS["lstmsnn"].build(1, 1, 5)
-    policy.fit_normalisation(x_t, a_t)
-    hp = Hyperparameters(epochs=6, dagger_rounds=1, patience=99)
-    extra = (x_t[:64], a_t[:64], np.ones(64), np.zeros((64, 1)))
-    cost_of = {4: 3.0, 5: 1.0, 6: 2.0}                   # epochs after the round at 3
-    seen = []
-
-    def score(p):
-        seen.append(len(seen) + 4)
-        return cost_of[seen[-1]]
-    res = fit(policy, x_t, a_t, x_v, a_v, hp, torch.device("cpu"), np.ones(len(x_t)), np.ones(len(x_v)),
-              progress=False, augment=lambda p: extra, score=score)
-    assert seen == [4, 5, 6] and res["best_epoch"] == 5 and res["dagger_windows"] == 64
-    assert res["closed_loop_costs"] == [[4, 3.0], [5, 1.0], [6, 2.0]]

@@ -48,43 +48,20 @@ def collect(policy: torch.nn.Module, plant: PlantSpec, spec: FeatureSpec, seed: 
 
     ``bounds``: the teacher's ``u_min, u_max, du_max`` (the data sets' ``meta.mpc``).
     """
-    from neuroctl.trainer.mpc import MPC, MPCSettings
-
-    u_min, u_max, du_max = bounds
-    settings = MPCSettings(u_min=u_min.tolist(), u_max=u_max.tolist(), du_max=du_max.tolist())
-    teachers = [MPC(plant, settings).setup() for _ in range(ROLLOUTS)]
-    ys, us, y_sp, u_rest, targets = _rollout(policy, plant, spec, seed, teachers)
-    windows, moves, signs = [], [], []
-    for i in range(ROLLOUTS):
-        windows.append(windows_from_log(spec, us[:, i], ys[:, i], y_sp[:, i], u_rest[i]))
-        prev = np.vstack([u_rest[i][None, :], us[:-1, i]])
-        moves.append(targets[:, i] - prev)
-        signs.append(signs_at_limits(targets[:, i], prev, u_min, u_max, du_max))
-    return np.concatenate(windows), np.concatenate(moves), np.concatenate(signs)
-
-
-@torch.no_grad()
-def tracking_cost(policy: torch.nn.Module, plant: PlantSpec, spec: FeatureSpec, seed: int) -> float:
-    """The student's closed-loop cost on a round's scenarios: the mean over samples and copies
-    of sum over outputs of ((y - y_sp) / span)^2 (the suite's normalised MSE)."""
-    ys, _, y_sp, _, _ = _rollout(policy, plant, spec, seed, None)
-    span = np.asarray(plant.y_max, float) - np.asarray(plant.y_min, float)
-    return float(np.mean(np.sum(((ys - y_sp) / span) ** 2, axis=-1)))
-
-
-@torch.no_grad()
-def _rollout(policy, plant: PlantSpec, spec: FeatureSpec, seed: int, teachers: list | None):
-    """ROLLOUTS copies under the student; with ``teachers`` (one per copy) also their moves."""
     from neuroctl.sim_bridge.plant import Plant
+    from neuroctl.trainer.mpc import MPC, MPCSettings
     from neuroctl.trainer.setpoints import make_profile
 
     steps, n_u = rollout_length(plant), plant.n_u
     rngs = [np.random.default_rng(s) for s in np.random.SeedSequence([seed, 0xDA66E2]).spawn(ROLLOUTS)]
     y_sp = np.stack([make_profile("jump", steps, r, plant) for r in rngs], axis=1)      # (T, R, n_y)
+    u_min, u_max, du_max = bounds
+    settings = MPCSettings(u_min=u_min.tolist(), u_max=u_max.tolist(), du_max=du_max.tolist())
     sim = Plant(plant, batch=ROLLOUTS, seed=0)
     y = sim.reset()
     u_prev = sim.u_rest.copy()
-    for t, u0 in zip(teachers or [], u_prev):
+    teachers = [MPC(plant, settings).setup() for _ in range(ROLLOUTS)]
+    for t, u0 in zip(teachers, u_prev):
         t.reset(u0)
     policy.eval()
     device = next(policy.parameters()).device
@@ -94,10 +71,17 @@ def _rollout(policy, plant: PlantSpec, spec: FeatureSpec, seed: int, teachers: l
         rows = np.concatenate([h.push(y[i], y_sp[k, i], u_prev[i]) for i, h in enumerate(histories)])
         du = policy(torch.from_numpy(rows).to(device)).cpu().numpy().astype(float)
         u = limit(u_prev + du, u_prev, plant.u_min, plant.u_max, plant.du_max)
-        for i, teacher in enumerate(teachers or []):
+        for i, teacher in enumerate(teachers):
             targets[k, i] = teacher.update(y[i], y_sp[k, i])
             teacher.applied(u[i])
         ys[k], us[k] = y, u
         y = sim.step(u)
         u_prev = u
-    return ys, us, y_sp, sim.u_rest.copy(), targets
+    windows, moves, signs = [], [], []
+    for i in range(ROLLOUTS):
+        windows.append(windows_from_log(spec, us[:, i], ys[:, i], y_sp[:, i], sim.u_rest[i]))
+        prev = np.vstack([sim.u_rest[i][None, :], us[:-1, i]])
+        moves.append(targets[:, i] - prev)
+        signs.append(signs_at_limits(targets[:, i], prev, u_min, u_max, du_max))
+    return np.concatenate(windows), np.concatenate(moves), np.concatenate(signs)
+

@@ -77,11 +77,6 @@ class Hyperparameters:
     # runs in closed loop on the simulator and the teacher's moves in the states it reaches join
     # the training set; the model is then chosen among the epochs after the last round.
     dagger_rounds: int = 0
-    # "validation": export the epoch of least validation loss.  "closed_loop": the epoch whose
-    # model tracks best in closed loop on the simulator (trainer.imitation.dagger.tracking_cost,
-    # seeded scenarios of the training distribution), among those after the last DAgger round:
-    # the validation loss is measured on the teacher's states and does not see an oscillation.
-    select_by: str = "validation"
 
     @classmethod
     def for_arch(cls, arch: str, **overrides) -> Hyperparameters:
@@ -263,18 +258,15 @@ def dagger_epochs(hp: Hyperparameters) -> list[int]:
 def fit(policy: torch.nn.Module, x_t: np.ndarray, a_t: np.ndarray, x_v: np.ndarray, a_v: np.ndarray,
         hp: Hyperparameters, device: torch.device, w_t: np.ndarray, w_v: np.ndarray, desc: str = "train",
         c_t: np.ndarray | None = None, c_v: np.ndarray | None = None, progress: bool = True,
-        augment: Callable[[torch.nn.Module], tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] | None = None,
-        score: Callable[[torch.nn.Module], float] | None = None) -> dict:
+        augment: Callable[[torch.nn.Module], tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] | None = None
+        ) -> dict:
     """Adam on (weighted, censored at the limits) MSE in normalised action units, early-stopped on the
     validation loss; keeps the best.
 
     ``augment(policy)``, called after each of ``dagger_epochs(hp)``, returns more training windows,
     targets, weights and limit signs (a DAgger round).  The best epoch is then looked for afresh,
     and each epoch still takes as many minibatches as at the start (drawn from the grown set), so
-    the learning-rate schedule and the cost per epoch stay as planned.
-
-    ``score(policy)``, lower is better, chooses the exported epoch instead of the validation loss
-    (which still drives early stopping)."""
+    the learning-rate schedule and the cost per epoch stay as planned."""
     policy.to(device)
     xt = torch.as_tensor(x_t, dtype=torch.float32, device=device)
     xv = torch.as_tensor(x_v, dtype=torch.float32, device=device)
@@ -301,8 +293,6 @@ def fit(policy: torch.nn.Module, x_t: np.ndarray, a_t: np.ndarray, x_v: np.ndarr
     rounds = dagger_epochs(hp) if augment is not None else []
     no_stop_before = max([hp.min_epoch_fraction * hp.epochs] + [r + hp.patience for r in rounds])
     added = 0
-    # With ``score`` the model is chosen by its closed-loop cost, among the epochs after the last round.
-    select_from, best_cost, costs = (rounds[-1] + 1 if rounds else 1), float("inf"), []
     bar = tqdm(range(1, hp.epochs + 1), desc=desc, unit="epoch", dynamic_ncols=True, disable=not progress)
     for epoch in bar:
         policy.train()
@@ -324,19 +314,11 @@ def fit(policy: torch.nn.Module, x_t: np.ndarray, a_t: np.ndarray, x_v: np.ndarr
         history["val"].append(val)
         bar.set_postfix(train=f"{run_loss / n_batches:.3g}", val=f"{val:.3g}", best=f"{min(best_val, val):.3g}")
         if val < best_val * (1 - hp.min_rel_improvement):
-            best_val, stale = val, 0
-            if score is None:
-                best_state, best_epoch = copy.deepcopy(policy.state_dict()), epoch
+            best_val, best_state, best_epoch, stale = val, copy.deepcopy(policy.state_dict()), epoch, 0
         else:
             stale += 1
-        if score is not None and epoch >= select_from:
-            cost = score(policy)
-            policy.train()
-            costs.append([epoch, cost])
-            if cost < best_cost:
-                best_cost, best_state, best_epoch = cost, copy.deepcopy(policy.state_dict()), epoch
-        if stale >= hp.patience and epoch >= no_stop_before:
-            break
+            if stale >= hp.patience and epoch >= no_stop_before:
+                break
         if epoch in rounds:
             xt, tt, wt, ct = _grow(policy, augment(policy), xt, tt, wt, ct)
             added = len(xt) - len(x_t)
@@ -346,7 +328,7 @@ def fit(policy: torch.nn.Module, x_t: np.ndarray, a_t: np.ndarray, x_v: np.ndarr
     bar.close()
     policy.load_state_dict(best_state)
     return {"history": history, "best_epoch": best_epoch, "epochs_run": history["epoch"][-1],
-            "best_val_loss": best_val, "dagger_windows": added, "closed_loop_costs": costs}
+            "best_val_loss": best_val, "dagger_windows": added}
 
 
 def _grow(policy, new, xt, tt, wt, ct):
@@ -455,17 +437,8 @@ def train_imitation(arch: str, plant_name: str, data: list[str], out: str, hp: H
     augment = None
     if hp.dagger_rounds > 0:
         augment = _dagger_round(plant, spec, hp, runs[0], rms, float(np.mean(w_t)))
-    score = None
-    if hp.select_by == "closed_loop":
-        from neuroctl.trainer.imitation.dagger import tracking_cost
-
-        def score(policy):
-            return tracking_cost(policy, plant, spec, seed=hp.seed * 1000 + 999)
-    elif hp.select_by != "validation":
-        raise UserError(f"select_by must be 'validation' or 'closed_loop', got {hp.select_by!r}")
     result = fit(policy, x_t, a_t, x_v, a_v, hp, device, w_t, w_v, desc=f"{arch} {plant.name}", c_t=c_t, c_v=c_v,
-                 progress=progress, augment=augment, score=score)
-    extra["closed_loop_costs"] = result["closed_loop_costs"]
+                 progress=progress, augment=augment)
     extra["dagger_windows"] = result["dagger_windows"]
     policy.to("cpu")
 
