@@ -131,8 +131,10 @@ def check_parity(
 ) -> float:
     """Max abs difference between torch and onnxruntime on random windows; raise if > tolerance.
 
-    The tolerance is relative to the output's scale (1 + |u|), since u is in engineering units
-    (up to 100 here) and float32 keeps about 7 significant digits.
+    The tolerance is relative to the output's scale, 1 + the largest |output| of the check per
+    output: outputs are in engineering units (up to 100 here), float32 keeps about 7 significant
+    digits, and its rounding follows the size of the values in the graph, not of one sample's
+    output (a du near zero computed from inputs near 100 still carries their rounding).
     """
     import onnxruntime as ort
 
@@ -150,7 +152,7 @@ def check_parity(
     got = sess.run(None, {INPUT_NAME: x})[0]
     with torch.no_grad():
         want = policy(torch.from_numpy(x)).numpy()
-    err = float(np.max(np.abs(got - want) / (1.0 + np.abs(want))))
+    err = float(np.max(np.abs(got - want) / (1.0 + np.max(np.abs(want), axis=0))))
     if not err <= tolerance:
         raise RuntimeError(f"ONNX export of {onnx_path.name} disagrees with torch: {err:.3g} > {tolerance}")
     return err
