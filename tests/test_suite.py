@@ -8,7 +8,7 @@ from neuroctl.runtime.yamlconf import UserError
 from neuroctl.sim_bridge.families import generate, write_plants
 from neuroctl.trainer.suite import Budget, load_suite, markdown, plan, run_suite
 
-TINY = Budget(samples=1500, epochs=1, eval_steps=200)
+TINY = Budget(samples=1500, epochs=2, eval_steps=200)   # 2 epochs: one DAgger round between them
 
 
 def tiny_suite(tmp_path):
@@ -48,6 +48,7 @@ def test_local_ray_gives_the_same_table_as_two_workers_and_runs_resume(tmp_path)
     assert metrics_table(pool) == metrics_table(ray_res)
     assert [r["runs"] for r in pool] == [r["runs"] for r in ray_res]   # every sample of every trajectory
     assert all(r["summary"]["mpc_bound_active"] for r in pool)
+    assert all(r["training"]["dagger_windows"] > 0 for r in pool)          # the executors agree on DAgger too
     # Resume: the finished results are reused, not recomputed.
     stamps = [j.result_path.stat().st_mtime_ns for j in pool_jobs]
     again = run_suite(pool_jobs, workers=1)
