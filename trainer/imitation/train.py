@@ -2,8 +2,9 @@
 
 Reads top to bottom: hyperparameters, data loading and checks, windows (made with
 ``runtime.features.windows_from_log``, the same code the runtime's ``History`` mirrors, so the
-model is fed at run time exactly what it was trained on), the training loop with a validation
-split and early stopping, the loss-curve plot, and the export through
+model is fed at run time exactly what it was trained on; optionally with their past set points
+erased), the training loop with a validation split, early stopping and optional DAgger rounds
+(``trainer.imitation.dagger``), the loss-curve plot, and the export through
 ``trainer.export.export_policy`` (ONNX + manifest, torch/onnxruntime parity checked).
 """
 
