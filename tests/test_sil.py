@@ -75,7 +75,11 @@ def start_long_sil(tmp_path: Path) -> subprocess.Popen:
     proc = subprocess.Popen(
         [sys.executable, "-m", "neuroctl", "sil", "--plant", "siso", "--model", str(siso_model()),
          "--transport", "zenoh", "--setpoint", "5", "--steps", "100000000"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env={**os.environ, "TMPDIR": str(tmp_path)})
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env={**os.environ, "TMPDIR": str(tmp_path)},
+        # As from a terminal: SIGINT not ignored, whatever this test process inherited or was
+        # left with (a child keeps an ignored SIGINT ignored, and Python then installs no
+        # KeyboardInterrupt handler).
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     until(lambda: processes_mentioning(str(tmp_path)), 60, "the runtime process to start")
     time.sleep(1.0)  # let the loop run for a while
     return proc
