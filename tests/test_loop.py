@@ -170,7 +170,7 @@ def test_lockstep_flags_a_stale_plant_and_resumes(tmp_path: Path, incremental_mo
 
 
 def run_periodic_plant(plant_end: MemoryEnd, stop: threading.Event, period_s: float, pause: tuple[float, float],
-                       log: list) -> None:
+                       log: list, first_y_sent: threading.Event) -> None:
     """An asynchronous plant: sends y every period_s, applies the latest u; silent during ``pause``."""
     plant = Plant(load_plant_spec("siso"))
     y = plant.reset()[0]
@@ -189,6 +189,7 @@ def run_periodic_plant(plant_end: MemoryEnd, stop: threading.Event, period_s: fl
         if not pause[0] <= elapsed < pause[1]:
             plant_end.send("y", k, elapsed, y)
             k += 1
+            first_y_sent.set()
         y = plant.step(u)[0]
         time.sleep(period_s)
 
@@ -202,10 +203,13 @@ def test_periodic_ticks_on_the_clock_falls_back_when_stale_and_recovers_bumpless
                                       timing={"mode": "periodic", "ts": 1.0, "time_scale": 0.005}))
     ctrl, plant_end = link()
     plant_end.send("setpoint", 0, 0.0, np.array([6.0]))
-    stop, log = threading.Event(), []
-    plant_th = threading.Thread(target=run_periodic_plant, args=(plant_end, stop, 0.005, (0.15, 0.30), log),
-                                daemon=True)
+    stop, log, first_y_sent = threading.Event(), [], threading.Event()
+    plant_th = threading.Thread(target=run_periodic_plant, args=(plant_end, stop, 0.005, (0.15, 0.30), log,
+                                                                 first_y_sent), daemon=True)
     plant_th.start()
+    # The loop sends nothing before its first measurement; on a loaded machine the plant thread
+    # may take more than a tick to load its YAML, and seq 0 would then never go out.
+    assert first_y_sent.wait(5)
     loop = build_loop(cfg, ctrl)
     t0 = time.monotonic()
     final = loop.run(max_steps=steps)
