@@ -195,6 +195,14 @@ def sample_weights(actions: np.ndarray, scheme: str, rms: np.ndarray | None = No
     raise ValueError(f"unknown sample_weighting {scheme!r}")
 
 
+def teacher_bounds(run: Run, plant: PlantSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(u_min, u_max, du_max) the data set's teacher ran with, as its file records them (a teacher
+    may be tighter than the plant); the plant's own for a bound the file does not record."""
+    mpc = run.meta.get("mpc", {})
+    u_min, u_max, du_max = (np.asarray(mpc.get(k, getattr(plant, k)), float) for k in ("u_min", "u_max", "du_max"))
+    return u_min, u_max, du_max
+
+
 def split(runs: list[Run], spec: FeatureSpec, action_kind: str, val_fraction: float, plant: PlantSpec | None = None):
     """Training and validation windows and targets; with ``plant``, also the limit signs of each."""
     xs_t, ys_t, xs_v, ys_v, cs_t, cs_v = [], [], [], [], [], []
@@ -206,9 +214,7 @@ def split(runs: list[Run], spec: FeatureSpec, action_kind: str, val_fraction: fl
         xs_v.append(x[cut:])
         ys_v.append(a[cut:])
         if plant is not None:
-            mpc = r.meta.get("mpc", {})
-            bounds = [np.asarray(mpc.get(k, getattr(plant, k)), float) for k in ("u_min", "u_max", "du_max")]
-            c = limit_signs(r, *bounds)
+            c = limit_signs(r, *teacher_bounds(r, plant))
             cs_t.append(c[:cut])
             cs_v.append(c[cut:])
     out = (np.concatenate(xs_t), np.concatenate(ys_t), np.concatenate(xs_v), np.concatenate(ys_v))
@@ -380,8 +386,7 @@ def _dagger_round(plant: PlantSpec, spec: FeatureSpec, hp: Hyperparameters, run:
     """``fit``'s ``augment``: one DAgger round per call, each with its own seed."""
     from neuroctl.trainer.imitation.dagger import collect
 
-    mpc = run.meta.get("mpc", {})
-    bounds = tuple(np.asarray(mpc.get(k, getattr(plant, k)), float) for k in ("u_min", "u_max", "du_max"))
+    bounds = teacher_bounds(run, plant)
     calls = iter(range(hp.dagger_rounds))
 
     def augment(policy):
