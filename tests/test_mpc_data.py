@@ -80,29 +80,7 @@ def test_profiles_respect_their_bands():
         p = make_profile(name, 5000, rng, siso)
         assert p.shape == (5000, 1) and p.min() >= 0.0 and p.max() <= 10.0
     col = make_profile("jump", 5000, rng, load_plant_spec("distillation"))
-    assert col.shape == (5000, 2)
-
-
-def _static_gain(path: Path) -> np.ndarray:
-    """K = num(0) / den(0) of a continuous_tf plant file, read without our plant code."""
-    import yaml
-    m = yaml.safe_load(path.read_text())["model"]
-    return np.array([[n[-1] / d[-1] for n, d in zip(nr, dr)] for nr, dr in zip(m["num"], m["den"])])
-
-
-def test_a_multivariable_jump_visits_the_diagonal_and_the_strong_direction():
-    # mimo_ill_11_03: K = [[1.075, -0.411], [-0.937, 0.394]], strong direction about (1, -0.9),
-    # so diagonal set points (y2 near y1) lie in its weak direction.
-    path = Path(__file__).parents[1] / "suites" / "generality" / "mimo_ill_11_03.yaml"
-    spec, gain = load_plant_spec(path), _static_gain(path)
-    levels = np.unique(make_profile("jump", 200_000, np.random.default_rng(5), spec), axis=0)
-    diagonal = np.abs(levels[:, 1] - levels[:, 0]) <= 0.1 * (spec.y_max[1] - spec.y_min[1]) + 1e-9
-    u = np.linalg.solve(gain, levels.T).T
-    reachable = np.all(np.abs(u) <= 0.85 * 100.0 + 1e-6, axis=1)   # inside 85 % of the +-100 box
-    assert np.all(diagonal | reachable)
-    assert np.all((levels >= spec.y_min) & (levels <= spec.y_max))
-    strong = ~diagonal & (levels[:, 0] * levels[:, 1] < 0) & (np.abs(levels[:, 0]) > 50)
-    assert diagonal.sum() >= 20 and strong.sum() >= 10
+    assert col.shape == (5000, 2) and np.abs(col[:, 0] - col[:, 1]).max() <= 0.5 + 1e-12
 
 
 def test_bad_profile_names_the_choices():

@@ -9,15 +9,9 @@ Three families, each a function ``(n, rng, spec) -> (n, n_y)``:
 
 Levels: for ``paper_machine`` the published training range, magnitudes in [0.2, 3] with either
 sign (so set points 5 and 10 lie outside the data, as in the paper).  For any other plant the
-band is the description's ``output_range`` and there is no excluded zone.
-
-On a multivariable plant output 0 follows the family and every other output stays within 10 % of
-the range of it, because an ill-conditioned plant (the distillation column) cannot reach arbitrary
-combinations.  Those set points lie near the diagonal, which is the weak direction of some plants
-and the strong one of others.  So two thirds of the levels of a multivariable ``jump`` are instead
-steady outputs K u of inputs inside ``MIMO_INPUT_FRACTION`` of the input box, drawn uniformly or
-along one of K's singular directions: reachable points in the plant's strong and weak directions,
-whatever they are.
+band is the description's ``output_range`` and there is no excluded zone.  On a multivariable
+plant output 0 follows the family and every other output stays within 10 % of the range of it,
+because an ill-conditioned plant (the distillation column) cannot reach arbitrary combinations.
 """
 
 from __future__ import annotations
@@ -33,9 +27,6 @@ from neuroctl.sim_bridge.plant import discrete_model
 PERIOD_RANGE = (10.0, 1000.0)       # sine periods, samples (thesis)
 PUBLISHED_LEVELS = {"paper_machine": (0.2, 3.0)}  # |level| in [lo, hi], either sign
 MIMO_SPREAD = 0.1                   # other outputs within this fraction of the range of output 0
-MIMO_REACHABLE_SHARE = 2 / 3        # MIMO jump levels drawn as steady outputs K u instead
-MIMO_INPUT_FRACTION = 0.85          # ... of inputs inside this fraction of the input box, about its centre
-MIMO_CANDIDATES = 64                # inputs drawn for one such level before keeping the diagonal one
 
 
 def settle_samples(spec: PlantSpec) -> int:
@@ -85,49 +76,7 @@ def jump(n: int, rng: np.random.Generator, spec: PlantSpec) -> np.ndarray:
     b = _holds(n, rng, spec)
     for s, e in zip(b[:-1], b[1:]):
         out[s:e] = _level(rng, lo, hi, dead)
-    out = _spread(out, n, rng, spec)
-    if spec.n_y > 1:
-        _reachable_levels(out, b, rng, spec)
-    return out
-
-
-def steady_gain(spec: PlantSpec) -> np.ndarray | None:
-    """(n_y, n_u) steady-state gain of the discrete model; None for a plant with an integrator."""
-    a, b, c = discrete_model(spec)
-    try:
-        return c @ np.linalg.solve(np.eye(a.shape[0]) - a, b)
-    except np.linalg.LinAlgError:
-        return None
-
-
-def _reachable_levels(out: np.ndarray, bounds: np.ndarray, rng: np.random.Generator, spec: PlantSpec) -> None:
-    """Replace about MIMO_REACHABLE_SHARE of the holds [bounds[i], bounds[i+1]) of ``out`` by a
-    steady output K u inside the output range, u inside MIMO_INPUT_FRACTION of the input box:
-    half of them with u uniform in the box, half with u along one of K's input singular directions.
-
-    Uniform inputs land mostly in the strong direction; the weak one (large inputs, small
-    outputs: a near-origin set point that needs the inputs far apart) is visited only along its
-    singular direction."""
-    gain = steady_gain(spec)
-    if gain is None:
-        return
-    u_lo, u_hi = np.asarray(spec.u_min, float), np.asarray(spec.u_max, float)
-    mid, half = 0.5 * (u_lo + u_hi), 0.5 * MIMO_INPUT_FRACTION * (u_hi - u_lo)
-    directions = np.linalg.svd(gain)[2][:min(gain.shape)]          # rows: input singular directions
-    for s, e in zip(bounds[:-1], bounds[1:]):
-        r = rng.random()
-        if r >= MIMO_REACHABLE_SHARE:
-            continue
-        if r < 0.5 * MIMO_REACHABLE_SHARE:
-            u = rng.uniform(mid - half, mid + half, size=(MIMO_CANDIDATES, spec.n_u))
-        else:
-            v = directions[rng.integers(len(directions))]
-            reach = float(np.min(half / np.maximum(np.abs(v), 1e-12)))   # farthest along v inside the box
-            u = mid + rng.uniform(-reach, reach, size=(MIMO_CANDIDATES, 1)) * v
-        y = u @ gain.T
-        inside = np.flatnonzero(np.all((y >= spec.y_min) & (y <= spec.y_max), axis=1))
-        if inside.size:      # else the hold keeps its diagonal level
-            out[s:e] = y[inside[0]]
+    return _spread(out, n, rng, spec)
 
 
 def _wave(n: int, rng: np.random.Generator, lo: float, hi: float, v: float, min_len: int) -> np.ndarray:

@@ -69,11 +69,8 @@ def recipe(algo: str) -> dict:
     with another recipe is not reused."""
     if algo != "lstmsnn":
         return {}
-    from neuroctl.trainer.setpoints import MIMO_REACHABLE_SHARE
-
     return {"output_variance": PROFILE_OUTPUT_VARIANCE, "epochs": IMITATION_EPOCHS, "batch": IMITATION_BATCH,
-            "setpoint_history_erase": IMITATION_SETPOINT_HISTORY_ERASE, "dagger_rounds": IMITATION_DAGGER_ROUNDS,
-            "mimo_jump_reachable_share": MIMO_REACHABLE_SHARE}
+            "setpoint_history_erase": IMITATION_SETPOINT_HISTORY_ERASE, "dagger_rounds": IMITATION_DAGGER_ROUNDS}
 
 
 # -- the suite file ----------------------------------------------------------------------------
