@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -268,3 +269,19 @@ def test_the_own_plant_recipe_via_cli_records_dagger_and_erasing(mpc_data, spec,
     traj = run_closed_loop(Plant(spec), core, setpoint_schedule(2.0, 150, 1))
     assert np.all(np.isfinite(traj.u))
     assert run_metrics(traj, spec.u_min, spec.u_max, spec.du_max)["bound_violations"] == 0
+
+
+def test_teacher_labels_ride_along_the_models_own_loop():
+    """bench/teacher_labels.py: with the MPC itself in charge, the riding teacher (observer kept on
+    the applied inputs) must say exactly what was done; with the shipped LSTMSNN it must not."""
+    from neuroctl.bench.teacher_labels import labels
+
+    at = {0, 3, 10, 40}
+    same = labels("paper_machine", "mpc", [2.0], 41, at)
+    assert [r["k"] for r in same] == sorted(at)
+    for r in same:
+        assert np.allclose(r["model_du"], r["teacher_du"], atol=1e-9)
+    model = str(Path(__file__).parents[1] / "exported_models" / "paper_machine_lstmsnn.onnx")
+    rows = labels("paper_machine", model, [2.0], 41, at)
+    assert rows[0]["y"] == same[0]["y"] and rows[0]["teacher_du"] == pytest.approx(same[0]["teacher_du"])
+    assert any(not np.allclose(r["model_du"], r["teacher_du"], atol=1e-9) for r in rows)
