@@ -23,33 +23,39 @@ import numpy as np
 DEFAULT_AT = (0, 1, 2, 5, 10, 20, 50, 100, 200, 400, 700, 999)
 
 
+class RidingTeacher:
+    """A controller that lets ``controller`` act and asks an MPC teacher, kept on the applied
+    inputs (``MPC.applied``), what it would have done: a ``Controller`` for ``run_closed_loop``."""
+
+    def __init__(self, controller, teacher) -> None:
+        self.controller, self.teacher, self.teacher_u = controller, teacher, []
+
+    def reset(self, u_rest: np.ndarray) -> None:
+        self.controller.reset(u_rest.copy())
+        self.teacher.reset(u_rest.copy())
+        self.teacher_u = []
+
+    def update(self, y: np.ndarray, y_sp: np.ndarray, t: float) -> np.ndarray:
+        u = np.asarray(self.controller.update(y, y_sp, t), float)
+        self.teacher_u.append(np.asarray(self.teacher.update(y, y_sp), float))
+        self.teacher.applied(u)
+        return u
+
+
 def labels(plant_path: str, model: str, setpoint: list[float], steps: int, at: set[int]) -> list[dict]:
     """Rows {k, y, model_du, teacher_du} at the samples ``at`` of a ``steps``-sample run."""
     from neuroctl.runtime.plant_spec import load_plant_spec
+    from neuroctl.sim_bridge.closed_loop import run_closed_loop, setpoint_schedule
     from neuroctl.sim_bridge.plant import Plant
     from neuroctl.trainer.controllers import make_controller
     from neuroctl.trainer.mpc import MPC, MPCSettings
 
     spec = load_plant_spec(plant_path)
-    sp = np.asarray(setpoint, float)
-    sim = Plant(spec, seed=0)
-    y = sim.reset()[0]
-    u_prev = sim.u_rest[0].copy()
-    controller = make_controller(model, spec)
-    controller.reset(u_prev.copy())
-    teacher = MPC(spec, MPCSettings()).setup()
-    teacher.reset(u_prev.copy())
-    rows = []
-    for k in range(steps):
-        u = np.asarray(controller.update(y, sp, k * spec.ts), float)
-        u_teacher = np.asarray(teacher.update(y, sp), float)
-        teacher.applied(u)
-        if k in at:
-            rows.append({"k": k, "y": y.tolist(), "model_du": (u - u_prev).tolist(),
-                         "teacher_du": (u_teacher - u_prev).tolist()})
-        u_prev = u
-        y = sim.step(u)[0]
-    return rows
+    riding = RidingTeacher(make_controller(model, spec), MPC(spec, MPCSettings()).setup())
+    traj = run_closed_loop(Plant(spec, seed=0), riding, setpoint_schedule(setpoint, steps, spec.n_y))
+    u_prev = np.vstack([traj.u_rest[None, :], traj.u[:-1]])
+    return [{"k": k, "y": traj.y[k].tolist(), "model_du": (traj.u[k] - u_prev[k]).tolist(),
+             "teacher_du": (riding.teacher_u[k] - u_prev[k]).tolist()} for k in sorted(at) if k < steps]
 
 
 def _fmt(v: list[float]) -> str:
