@@ -53,6 +53,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--window", type=int, default=None,
                    help="samples per input window (default: lstm 5, nn 1, lstmsnn 5 or, for a plant with more "
                         "states, states / outputs + 1, so that the window spans the dead time)")
+    p.add_argument("--window-scale", type=int, default=None, metavar="N",
+                   help="multiply the default window by N (default 1; 2 for a single-output plant of one's own, "
+                        "docs/own-plant.md: twice the window removed a limit cycle on a plant with long dead time)")
     p.add_argument("--batch-size", type=int, default=None, help="minibatch size (default 512)")
     p.add_argument("--lr", type=float, default=None, help="learning rate (default from the hyperparameters)")
     p.add_argument("--setpoint-history-erase", type=float, default=None, metavar="FRACTION",
@@ -73,8 +76,9 @@ def command_line(args: argparse.Namespace) -> str:
     """The exact command, rebuilt from the parsed arguments (so it is the same however it was started)."""
     parts = ["neuroctl", "train", "imitation", "--arch", args.arch, "--plant", args.plant, "--data", *args.data,
              "--out", args.out, "--seed", str(args.seed)]
-    for flag, value in (("--epochs", args.epochs), ("--window", args.window), ("--batch-size", args.batch_size),
-                        ("--lr", args.lr), ("--setpoint-history-erase", args.setpoint_history_erase),
+    for flag, value in (("--epochs", args.epochs), ("--window", args.window), ("--window-scale", args.window_scale),
+                        ("--batch-size", args.batch_size), ("--lr", args.lr),
+                        ("--setpoint-history-erase", args.setpoint_history_erase),
                         ("--dagger-rounds", args.dagger_rounds)):
         if value is not None:
             parts += [flag, str(value)]
@@ -87,9 +91,16 @@ def command_line(args: argparse.Namespace) -> str:
 def main(args: argparse.Namespace) -> int:
     from neuroctl.runtime.yamlconf import UserError
 
-    for flag, value in (("--epochs", args.epochs), ("--window", args.window), ("--batch-size", args.batch_size)):
+    for flag, value in (("--epochs", args.epochs), ("--window", args.window), ("--window-scale", args.window_scale),
+                        ("--batch-size", args.batch_size)):
         if value is not None and value < 1:
             raise UserError(f"{flag} must be >= 1, got {value}")
+    if args.window is not None and args.window_scale is not None:
+        raise UserError(f"--window-scale {args.window_scale} scales the default window; with --window {args.window} "
+                        "give the window you want alone")
+    if args.window_scale is not None and args.arch != "lstmsnn":
+        raise UserError(f"--window-scale is for --arch lstmsnn, whose window is derived from the plant; "
+                        f"{args.arch} has a fixed window (set it with --window)")
     if args.dagger_rounds is not None and args.dagger_rounds < 0:
         raise UserError(f"--dagger-rounds must be >= 0, got {args.dagger_rounds}")
     if args.lr is not None and not args.lr > 0:
@@ -105,7 +116,7 @@ def main(args: argparse.Namespace) -> int:
 
     hp = Hyperparameters.for_arch(args.arch, seed=args.seed, window=args.window, epochs=args.epochs,
                                   batch_size=args.batch_size, lr=args.lr, setpoint_history_erase=erase,
-                                  dagger_rounds=args.dagger_rounds)
+                                  dagger_rounds=args.dagger_rounds, window_scale=args.window_scale)
     if hp.dagger_rounds >= hp.epochs:
         raise UserError(f"--dagger-rounds {hp.dagger_rounds} needs more epochs than rounds (epochs: {hp.epochs}): "
                         "each round is followed by training on what it added")

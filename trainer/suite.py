@@ -62,15 +62,26 @@ IMITATION_SETPOINT_HISTORY_ERASE = 0.5
 # Three DAgger rounds (trainer.imitation.dagger): behaviour cloning alone left a limit cycle on
 # plants with long dead time and a tight rate limit, states its teacher's data never shows.
 IMITATION_DAGGER_ROUNDS = 3
+# Single-output plants train on twice the derived window: on the dead-time-8 plant the derived one
+# (state + 1 rows) left a limit cycle the longer one removed, and four more SISO plants came
+# closer to their teacher.  Not for 2x2 plants: there it was worse on both that were tried
+# (docs/generality.md, "The doubled window").
+IMITATION_SISO_WINDOW_SCALE = 2
 
 
-def recipe(algo: str) -> dict:
-    """The suite's fixed training choices for ``algo``; part of a job's key, so a result made
-    with another recipe is not reused."""
+def window_scale(n_y: int) -> int:
+    return IMITATION_SISO_WINDOW_SCALE if n_y == 1 else 1
+
+
+def recipe(algo: str, n_y: int) -> dict:
+    """The suite's fixed training choices for ``algo`` on a plant with ``n_y`` outputs; part of a
+    job's key, so a result made with another recipe is not reused."""
     if algo != "lstmsnn":
         return {}
-    return {"output_variance": PROFILE_OUTPUT_VARIANCE, "epochs": IMITATION_EPOCHS, "batch": IMITATION_BATCH,
-            "setpoint_history_erase": IMITATION_SETPOINT_HISTORY_ERASE, "dagger_rounds": IMITATION_DAGGER_ROUNDS}
+    fixed = {"output_variance": PROFILE_OUTPUT_VARIANCE, "epochs": IMITATION_EPOCHS, "batch": IMITATION_BATCH,
+             "setpoint_history_erase": IMITATION_SETPOINT_HISTORY_ERASE, "dagger_rounds": IMITATION_DAGGER_ROUNDS}
+    scale = window_scale(n_y)
+    return fixed if scale == 1 else fixed | {"window_scale": scale}
 
 
 # -- the suite file ----------------------------------------------------------------------------
@@ -147,9 +158,10 @@ class JobSpec:
 
     def key(self) -> str:
         """What the result depends on: a finished result with the same key is reused."""
+        n_y = len(self.plant.setpoints[0])
         text = json.dumps({"algo": self.algo, "plant": asdict(self.plant) | {"path": Path(self.plant.path).name},
                            "plant_sha256": hashlib.sha256(Path(self.plant.path).read_bytes()).hexdigest(),
-                           "seed": self.seed, "budget": asdict(self.budget), "recipe": recipe(self.algo)},
+                           "seed": self.seed, "budget": asdict(self.budget), "recipe": recipe(self.algo, n_y)},
                           sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
@@ -178,13 +190,16 @@ def _train_lstmsnn(job: JobSpec, spec, work: Path) -> tuple[Path, dict]:
     epochs = job.budget.epochs or IMITATION_EPOCHS
     hp = Hyperparameters.for_arch("lstmsnn", seed=job.seed, epochs=epochs, batch_size=IMITATION_BATCH,
                                   setpoint_history_erase=IMITATION_SETPOINT_HISTORY_ERASE,
-                                  dagger_rounds=min(IMITATION_DAGGER_ROUNDS, epochs - 1))
+                                  dagger_rounds=min(IMITATION_DAGGER_ROUNDS, epochs - 1),
+                                  window_scale=window_scale(spec.n_y))
     out = work / f"{spec.name}_lstmsnn.onnx"
     command = (f"neuroctl suite run {job.plant.name}: neuroctl mpc-data --samples {job.budget.samples} (x3 profiles,"
                f" jump with --output-noise 0); neuroctl train imitation --arch lstmsnn --seed {job.seed}"
                f" --epochs {epochs} --batch-size {IMITATION_BATCH}"
                f" --setpoint-history-erase {IMITATION_SETPOINT_HISTORY_ERASE}"
                f" --dagger-rounds {hp.dagger_rounds}")
+    if hp.window_scale > 1:
+        command += f" --window-scale {hp.window_scale}"
     res = train_imitation("lstmsnn", job.plant.path, data, str(out), hp, "cpu", command)
     for d in data:  # the data sets are reproducible from the seed; keep the result folder small
         Path(d).unlink()

@@ -62,6 +62,10 @@ class Hyperparameters:
     censor_at_limits: bool = True
     seed: int = 0
     window: int | None = 5         # None: derived from the plant (default_window)
+    # Multiplies the derived window (window None).  The derived one is the least that spans the
+    # plant's state; on single-output plants with dead time a window twice as long removed a
+    # limit cycle the model otherwise kept (docs/generality.md), at about 25 % more training time.
+    window_scale: int = 1
     # "none": plain MSE (the paper's).  "action2": sample k weighs 1 + (a[k] / rms(a))^2, which
     # puts the loss where the teacher acts (set-point changes) rather than on its reaction to
     # measurement noise at rest; docs/imitation.md ("Why the loss weighting") gives why and its effect.
@@ -415,7 +419,7 @@ def train_imitation(arch: str, plant_name: str, data: list[str], out: str, hp: H
     plant = load_plant_spec(plant_name)
     window = hp.window
     if window is None:
-        window = default_window(arch, plant)
+        window = default_window(arch, plant) * hp.window_scale
         hp = dataclasses.replace(hp, window=window)
     if window < 1:
         raise UserError(f"--window must be >= 1, got {window}")
