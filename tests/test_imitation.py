@@ -252,15 +252,20 @@ def test_the_own_plant_recipe_via_cli_records_dagger_and_erasing(mpc_data, spec,
     from neuroctl.trainer.imitation.train import Hyperparameters, dagger_epochs
 
     assert dagger_epochs(Hyperparameters(epochs=20, dagger_rounds=3)) == [5, 10, 15]
+    from neuroctl.trainer.imitation.train import default_window
+
     out = tmp_path / "d.onnx"
     assert cli(["train", "imitation", "--arch", "lstmsnn", "--plant", PLANT, "--data", mpc_data, "--out", str(out),
-                "--epochs", "3", "--setpoint-history-erase", "0.5", "--dagger-rounds", "1", "--quiet"]) == 0
+                "--epochs", "3", "--setpoint-history-erase", "0.5", "--dagger-rounds", "1", "--window-scale", "2",
+                "--quiet"]) == 0
     manifest = json.loads((tmp_path / "d.manifest.json").read_text())
     tr = manifest["training"]
     assert tr["hyperparameters"]["dagger_rounds"] == 1 and tr["hyperparameters"]["setpoint_history_erase"] == 0.5
-    assert "--setpoint-history-erase 0.5 --dagger-rounds 1" in tr["command"]
+    assert "--window-scale 2 --setpoint-history-erase 0.5 --dagger-rounds 1" in tr["command"]
     assert tr["metrics"]["dagger_windows"] > 0 and tr["metrics"]["epochs_run"] == 3
-    for bad in (["--setpoint-history-erase", "1.5"], ["--dagger-rounds", "3"]):
+    assert manifest["features"]["window"] == 2 * default_window("lstmsnn", spec) == tr["hyperparameters"]["window"]
+    for bad in (["--setpoint-history-erase", "1.5"], ["--dagger-rounds", "3"], ["--window-scale", "0"],
+                ["--window", "4", "--window-scale", "2"]):
         capsys.readouterr()
         assert _train("lstmsnn", [mpc_data], tmp_path / "x.onnx", *bad) == 2
         err = capsys.readouterr().err
