@@ -66,6 +66,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="DAgger rounds (default 0): N times during training the model drives the simulated plant "
                         "and the MPC teacher's moves in the states it reaches join the training set "
                         "(trainer/imitation/dagger.py)")
+    p.add_argument("--dagger-dither", type=float, default=None, metavar="FRACTION",
+                   help="noise on the model's moves in the DAgger rollouts, its standard deviation as a fraction "
+                        "of the rate limit (default 0; 0.2 for a plant of one's own, docs/own-plant.md): the "
+                        "teacher then also labels fast input motion, which stops a limit cycle on long dead time")
     p.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"),
                    help="auto: CUDA if available, else CPU (default)")
     p.add_argument("--stateful", action="store_true",
@@ -79,7 +83,7 @@ def command_line(args: argparse.Namespace) -> str:
     for flag, value in (("--epochs", args.epochs), ("--window", args.window), ("--window-scale", args.window_scale),
                         ("--batch-size", args.batch_size), ("--lr", args.lr),
                         ("--setpoint-history-erase", args.setpoint_history_erase),
-                        ("--dagger-rounds", args.dagger_rounds)):
+                        ("--dagger-rounds", args.dagger_rounds), ("--dagger-dither", args.dagger_dither)):
         if value is not None:
             parts += [flag, str(value)]
     parts += ["--device", args.device]
@@ -103,6 +107,10 @@ def main(args: argparse.Namespace) -> int:
                         f"{args.arch} has a fixed window (set it with --window)")
     if args.dagger_rounds is not None and args.dagger_rounds < 0:
         raise UserError(f"--dagger-rounds must be >= 0, got {args.dagger_rounds}")
+    if args.dagger_dither is not None and not 0.0 <= args.dagger_dither <= 1.0:
+        raise UserError(f"--dagger-dither must be a fraction of the rate limit in [0, 1], got {args.dagger_dither}")
+    if args.dagger_dither and not args.dagger_rounds:
+        raise UserError(f"--dagger-dither {args.dagger_dither} dithers the DAgger rollouts: give --dagger-rounds too")
     if args.lr is not None and not args.lr > 0:
         raise UserError(f"--lr must be > 0, got {args.lr}")
     erase = args.setpoint_history_erase
@@ -116,7 +124,8 @@ def main(args: argparse.Namespace) -> int:
 
     hp = Hyperparameters.for_arch(args.arch, seed=args.seed, window=args.window, epochs=args.epochs,
                                   batch_size=args.batch_size, lr=args.lr, setpoint_history_erase=erase,
-                                  dagger_rounds=args.dagger_rounds, window_scale=args.window_scale)
+                                  dagger_rounds=args.dagger_rounds, window_scale=args.window_scale,
+                                  dagger_dither=args.dagger_dither)
     if hp.dagger_rounds >= hp.epochs:
         raise UserError(f"--dagger-rounds {hp.dagger_rounds} needs more epochs than rounds (epochs: {hp.epochs}): "
                         "each round is followed by training on what it added")

@@ -247,6 +247,30 @@ def test_dagger_labels_the_states_the_student_reaches_with_the_teachers_moves(sp
         assert float(torch.abs(student(torch.as_tensor(x[:100], dtype=torch.float32))).max()) == 0.0
 
 
+def test_dagger_dither_moves_the_input_within_its_limits_and_the_teacher_labels_each_state(spec):
+    """Dithered rollouts: the zero student's input now moves, never past its bounds or rate limit,
+    and each label is still the move of a teacher that saw the same (dithered) history."""
+    from neuroctl.trainer.imitation import dagger
+    from neuroctl.trainer.mpc import MPC
+
+    features = FeatureSpec(signals=("u_prev", "y", "y_sp"), window=5, n_u=1, n_y=1, ts=spec.ts)
+    student = ARCHS["lstmsnn"].build(1, 1, 5)           # du = 0: every move is the dither's
+    bounds = (np.asarray(spec.u_min), np.asarray(spec.u_max), np.asarray(spec.du_max))
+    x, a, _ = dagger.collect(student, spec, features, seed=0, bounds=bounds, dither=0.2)
+    first = x[:dagger.rollout_length(spec)]
+    u = first[:, -1, 0]                                 # row k holds u[k-1]
+    moves = np.diff(u)
+    assert np.all(np.abs(moves) <= spec.du_max[0] + 1e-9)
+    assert np.all((u >= spec.u_min[0] - 1e-9) & (u <= spec.u_max[0] + 1e-9))
+    assert np.std(moves) > 0.1 * spec.du_max[0]
+    teacher = MPC(spec).setup()
+    teacher.reset(first[0, -1, :1])
+    for k in range(40):
+        move = teacher.update(first[k, -1, 1:2], first[k, -1, 2:3]) - first[k, -1, 0]
+        teacher.applied(first[k + 1, -1, :1])
+        assert move == pytest.approx(a[k], abs=1e-9)
+
+
 def test_the_own_plant_recipe_via_cli_records_dagger_and_erasing(mpc_data, spec, tmp_path, capsys):
     """docs/own-plant.md's flags, on a tiny budget: both are recorded and the rounds really ran."""
     from neuroctl.trainer.imitation.train import Hyperparameters, dagger_epochs

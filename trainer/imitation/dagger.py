@@ -42,11 +42,17 @@ def rollout_length(plant: PlantSpec) -> int:
 
 @torch.no_grad()
 def collect(policy: torch.nn.Module, plant: PlantSpec, spec: FeatureSpec, seed: int,
-            bounds: tuple[np.ndarray, np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            bounds: tuple[np.ndarray, np.ndarray, np.ndarray],
+            dither: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """One round: windows the student met (N, W, width), the teacher's du there (N, n_u), and
     where the teacher's move sat at a limit (N, n_u; +1/-1/0, as ``limit_signs``).
 
     ``bounds``: the teacher's ``u_min, u_max, du_max`` (the data sets' ``meta.mpc``).
+    ``dither``: each applied move gets Gaussian noise of this standard deviation, as a fraction
+    of the plant's rate limit, before it is limited.  The student's own rollouts are smooth, so
+    the windows hold little fast input motion, and nothing tells the model how little to react
+    to it; a model that over-reacts there cycles at high frequency on a plant with long dead
+    time.  Dithered rollouts put such motion in its windows, with the teacher's answer to it.
     """
     from neuroctl.sim_bridge.plant import Plant
     from neuroctl.trainer.mpc import MPC, MPCSettings
@@ -57,6 +63,7 @@ def collect(policy: torch.nn.Module, plant: PlantSpec, spec: FeatureSpec, seed: 
     y_sp = np.stack([make_profile("jump", steps, r, plant) for r in rngs], axis=1)      # (T, R, n_y)
     u_min, u_max, du_max = bounds
     settings = MPCSettings(u_min=u_min.tolist(), u_max=u_max.tolist(), du_max=du_max.tolist())
+    kick = np.random.default_rng([seed, 0xD1]).standard_normal((steps, ROLLOUTS, n_u)) * dither * plant.du_max
     sim = Plant(plant, batch=ROLLOUTS, seed=0)
     y = sim.reset()
     u_prev = sim.u_rest.copy()
@@ -70,7 +77,7 @@ def collect(policy: torch.nn.Module, plant: PlantSpec, spec: FeatureSpec, seed: 
     for k in range(steps):
         rows = np.concatenate([h.push(y[i], y_sp[k, i], u_prev[i]) for i, h in enumerate(histories)])
         du = policy(torch.from_numpy(rows).to(device)).cpu().numpy().astype(float)
-        u = limit(u_prev + du, u_prev, plant.u_min, plant.u_max, plant.du_max)
+        u = limit(u_prev + du + kick[k], u_prev, plant.u_min, plant.u_max, plant.du_max)
         for i, teacher in enumerate(teachers):
             targets[k, i] = teacher.update(y[i], y_sp[k, i])
             teacher.applied(u[i])

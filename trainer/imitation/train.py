@@ -82,6 +82,9 @@ class Hyperparameters:
     # runs in closed loop on the simulator and the teacher's moves in the states it reaches join
     # the training set; the model is then chosen among the epochs after the last round.
     dagger_rounds: int = 0
+    # Noise on the student's moves in the DAgger rollouts, as a fraction of the rate limit
+    # (trainer.imitation.dagger.collect: fast input motion in the windows, with the teacher's answer).
+    dagger_dither: float = 0.0
 
     @classmethod
     def for_arch(cls, arch: str, **overrides) -> Hyperparameters:
@@ -394,7 +397,8 @@ def _dagger_round(plant: PlantSpec, spec: FeatureSpec, hp: Hyperparameters, run:
     calls = iter(range(hp.dagger_rounds))
 
     def augment(policy):
-        x, a, c = collect(policy, plant, spec, seed=hp.seed * 1000 + next(calls), bounds=bounds)
+        x, a, c = collect(policy, plant, spec, seed=hp.seed * 1000 + next(calls), bounds=bounds,
+                          dither=hp.dagger_dither)
         policy.train()
         if not hp.censor_at_limits:
             c = np.zeros_like(c)
