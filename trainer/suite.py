@@ -62,15 +62,16 @@ IMITATION_SETPOINT_HISTORY_ERASE = 0.5
 # Three DAgger rounds (trainer.imitation.dagger): behaviour cloning alone left a limit cycle on
 # plants with long dead time and a tight rate limit, states its teacher's data never shows.
 IMITATION_DAGGER_ROUNDS = 3
-# Single-output plants train on twice the derived window: on the dead-time-8 plant the derived one
-# (state + 1 rows) left a limit cycle the longer one removed, and four more SISO plants came
-# closer to their teacher.  Not for 2x2 plants: there it was worse on both that were tried
-# (docs/generality.md, "The doubled window").
-IMITATION_SISO_WINDOW_SCALE = 2
+# Single-output plants only, against the limit cycle on long dead time (docs/generality.md, "What
+# changed"): twice the derived window (the derived one, state + 1 rows, reads the state through a
+# high-gain inverse), and DAgger rollouts dithered by 0.2 x the rate limit (the teacher's answer to
+# fast input motion).  On 2x2 plants each was worse where tried, so they keep neither.
+IMITATION_SISO = {"window_scale": 2, "dagger_dither": 0.2}
 
 
-def window_scale(n_y: int) -> int:
-    return IMITATION_SISO_WINDOW_SCALE if n_y == 1 else 1
+def shape_options(n_y: int) -> dict:
+    """The recipe's ``Hyperparameters`` that depend on the plant's number of outputs."""
+    return IMITATION_SISO if n_y == 1 else {}
 
 
 def recipe(algo: str, n_y: int) -> dict:
@@ -80,8 +81,7 @@ def recipe(algo: str, n_y: int) -> dict:
         return {}
     fixed = {"output_variance": PROFILE_OUTPUT_VARIANCE, "epochs": IMITATION_EPOCHS, "batch": IMITATION_BATCH,
              "setpoint_history_erase": IMITATION_SETPOINT_HISTORY_ERASE, "dagger_rounds": IMITATION_DAGGER_ROUNDS}
-    scale = window_scale(n_y)
-    return fixed if scale == 1 else fixed | {"window_scale": scale}
+    return fixed | shape_options(n_y)
 
 
 # -- the suite file ----------------------------------------------------------------------------
@@ -191,15 +191,14 @@ def _train_lstmsnn(job: JobSpec, spec, work: Path) -> tuple[Path, dict]:
     hp = Hyperparameters.for_arch("lstmsnn", seed=job.seed, epochs=epochs, batch_size=IMITATION_BATCH,
                                   setpoint_history_erase=IMITATION_SETPOINT_HISTORY_ERASE,
                                   dagger_rounds=min(IMITATION_DAGGER_ROUNDS, epochs - 1),
-                                  window_scale=window_scale(spec.n_y))
+                                  **shape_options(spec.n_y))
     out = work / f"{spec.name}_lstmsnn.onnx"
     command = (f"neuroctl suite run {job.plant.name}: neuroctl mpc-data --samples {job.budget.samples} (x3 profiles,"
                f" jump with --output-noise 0); neuroctl train imitation --arch lstmsnn --seed {job.seed}"
                f" --epochs {epochs} --batch-size {IMITATION_BATCH}"
                f" --setpoint-history-erase {IMITATION_SETPOINT_HISTORY_ERASE}"
                f" --dagger-rounds {hp.dagger_rounds}")
-    if hp.window_scale > 1:
-        command += f" --window-scale {hp.window_scale}"
+    command += "".join(f" --{key.replace('_', '-')} {value}" for key, value in shape_options(spec.n_y).items())
     res = train_imitation("lstmsnn", job.plant.path, data, str(out), hp, "cpu", command)
     for d in data:  # the data sets are reproducible from the seed; keep the result folder small
         Path(d).unlink()
