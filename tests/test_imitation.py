@@ -281,15 +281,16 @@ def test_the_own_plant_recipe_via_cli_records_dagger_and_erasing(mpc_data, spec,
     out = tmp_path / "d.onnx"
     assert cli(["train", "imitation", "--arch", "lstmsnn", "--plant", PLANT, "--data", mpc_data, "--out", str(out),
                 "--epochs", "3", "--setpoint-history-erase", "0.5", "--dagger-rounds", "1", "--window-scale", "2",
-                "--quiet"]) == 0
+                "--dagger-dither", "0.2", "--quiet"]) == 0
     manifest = json.loads((tmp_path / "d.manifest.json").read_text())
     tr = manifest["training"]
     assert tr["hyperparameters"]["dagger_rounds"] == 1 and tr["hyperparameters"]["setpoint_history_erase"] == 0.5
-    assert "--window-scale 2 --setpoint-history-erase 0.5 --dagger-rounds 1" in tr["command"]
+    assert "--window-scale 2 --setpoint-history-erase 0.5 --dagger-rounds 1 --dagger-dither 0.2" in tr["command"]
+    assert tr["hyperparameters"]["dagger_dither"] == 0.2
     assert tr["metrics"]["dagger_windows"] > 0 and tr["metrics"]["epochs_run"] == 3
     assert manifest["features"]["window"] == 2 * default_window("lstmsnn", spec) == tr["hyperparameters"]["window"]
     for bad in (["--setpoint-history-erase", "1.5"], ["--dagger-rounds", "3"], ["--window-scale", "0"],
-                ["--window", "4", "--window-scale", "2"]):
+                ["--window", "4", "--window-scale", "2"], ["--dagger-dither", "1.5"], ["--dagger-dither", "0.2"]):
         capsys.readouterr()
         assert _train("lstmsnn", [mpc_data], tmp_path / "x.onnx", *bad) == 2
         err = capsys.readouterr().err

@@ -8,7 +8,7 @@ from neuroctl.runtime.plant_spec import load_plant_spec
 from neuroctl.runtime.yamlconf import UserError
 from neuroctl.sim_bridge.families import generate, write_plants
 from neuroctl.trainer.imitation.train import default_window
-from neuroctl.trainer.suite import Budget, load_suite, markdown, plan, run_suite
+from neuroctl.trainer.suite import IMITATION_SISO, Budget, load_suite, markdown, plan, run_suite
 
 TINY = Budget(samples=1500, epochs=2, eval_steps=200)   # 2 epochs: one DAgger round between them
 
@@ -51,9 +51,10 @@ def test_local_ray_gives_the_same_table_as_two_workers_and_runs_resume(tmp_path)
     assert [r["runs"] for r in pool] == [r["runs"] for r in ray_res]   # every sample of every trajectory
     assert all(r["summary"]["mpc_bound_active"] for r in pool)
     assert all(r["training"]["dagger_windows"] > 0 for r in pool)          # the executors agree on DAgger too
-    for r, job in zip(pool, pool_jobs):     # single-output plants: the recipe's doubled window
+    for r, job in zip(pool, pool_jobs):     # single-output plants: the recipe's window and dither
         manifest = json.loads((job.result_path.parent / r["model"]).with_suffix(".manifest.json").read_text())
         assert manifest["features"]["window"] == 2 * default_window("lstmsnn", load_plant_spec(job.plant.path))
+        assert manifest["training"]["hyperparameters"]["dagger_dither"] == IMITATION_SISO["dagger_dither"] > 0
     # Resume: the finished results are reused, not recomputed.
     stamps = [j.result_path.stat().st_mtime_ns for j in pool_jobs]
     again = run_suite(pool_jobs, workers=1)
