@@ -99,12 +99,6 @@ def main(args: argparse.Namespace) -> int:
                         ("--batch-size", args.batch_size)):
         if value is not None and value < 1:
             raise UserError(f"{flag} must be >= 1, got {value}")
-    if args.window is not None and args.window_scale is not None:
-        raise UserError(f"--window-scale {args.window_scale} scales the default window; with --window {args.window} "
-                        "give the window you want alone")
-    if args.window_scale is not None and args.arch != "lstmsnn":
-        raise UserError(f"--window-scale is for --arch lstmsnn, whose window is derived from the plant; "
-                        f"{args.arch} has a fixed window (set it with --window)")
     if args.dagger_rounds is not None and args.dagger_rounds < 0:
         raise UserError(f"--dagger-rounds must be >= 0, got {args.dagger_rounds}")
     if args.dagger_dither is not None and not 0.0 <= args.dagger_dither <= 1.0:

@@ -422,6 +422,9 @@ def train_imitation(arch: str, plant_name: str, data: list[str], out: str, hp: H
     mod = ARCHS[arch]
     plant = load_plant_spec(plant_name)
     window = hp.window
+    if window is not None and hp.window_scale != 1:
+        raise UserError(f"--window-scale {hp.window_scale} scales the window derived from the plant (--arch lstmsnn "
+                        f"without --window); here the window is fixed at {window}: give the one you want with --window")
     if window is None:
         window = default_window(arch, plant) * hp.window_scale
         hp = dataclasses.replace(hp, window=window)
