@@ -70,6 +70,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="noise on the model's moves in the DAgger rollouts, its standard deviation as a fraction "
                         "of the rate limit (default 0; 0.2 for a plant of one's own, docs/own-plant.md): the "
                         "teacher then also labels fast input motion, which stops a limit cycle on long dead time")
+    p.add_argument("--bound-features", action="store_true",
+                   help="lstmsnn: let the model see where the input lies against its bounds (for a 2x2 plant of "
+                        "one's own, docs/own-plant.md): on an ill-conditioned plant the MPC's move in the weak "
+                        "direction depends on whether the other input rests on a bound")
     p.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"),
                    help="auto: CUDA if available, else CPU (default)")
     p.add_argument("--stateful", action="store_true",
@@ -86,6 +90,8 @@ def command_line(args: argparse.Namespace) -> str:
                         ("--dagger-rounds", args.dagger_rounds), ("--dagger-dither", args.dagger_dither)):
         if value is not None:
             parts += [flag, str(value)]
+    if args.bound_features:
+        parts.append("--bound-features")
     parts += ["--device", args.device]
     if args.stateful:
         parts.append("--stateful")
@@ -119,7 +125,7 @@ def main(args: argparse.Namespace) -> int:
     hp = Hyperparameters.for_arch(args.arch, seed=args.seed, window=args.window, epochs=args.epochs,
                                   batch_size=args.batch_size, lr=args.lr, setpoint_history_erase=erase,
                                   dagger_rounds=args.dagger_rounds, window_scale=args.window_scale,
-                                  dagger_dither=args.dagger_dither)
+                                  dagger_dither=args.dagger_dither, bound_features=args.bound_features or None)
     if hp.dagger_rounds >= hp.epochs:
         raise UserError(f"--dagger-rounds {hp.dagger_rounds} needs more epochs than rounds (epochs: {hp.epochs}): "
                         "each round is followed by training on what it added")

@@ -94,6 +94,48 @@ def test_lstmsnn_rests_exactly_on_any_set_point_and_only_there():
         assert torch.all(policy(offset) != 0)
 
 
+def test_lstmsnn_bound_indicators_keep_exact_rest_change_the_move_only_near_a_bound_and_export(spec, tmp_path):
+    """Point 6 of the LSTMSNN docstring on a 2x2 model with random weights: at rest on the set point
+    du is exactly 0 also with an input on its bound; with an error left over, the move differs on
+    the bound and within the band, not beyond it; torch and onnxruntime agree across the band."""
+    import onnxruntime as ort
+
+    mod = ARCHS["lstmsnn"]
+    torch.manual_seed(0)
+    policy = mod.build(2, 2, 5, bounds=(np.array([-10.0, -5.0]), np.array([10.0, 5.0])))
+    with torch.no_grad():
+        for p in policy.parameters():
+            p.normal_(0, 0.5)
+
+    def rest(u, y, sp):  # rows [u1, u2, y1, y2, sp1, sp2], the same on all 5 rows
+        return torch.tensor([[[*u, *y, *sp]] * 5], dtype=torch.float32)
+
+    with torch.no_grad():
+        for u in ([10.0, -3.0], [-10.0, 5.0], [2.0, 0.0]):
+            assert torch.all(policy(rest(u, [1.0, -1.0], [1.0, -1.0])) == 0)
+        move = {u1: policy(rest([u1, 0.0], [1.0, -1.0], [1.2, -0.7]))[0] for u1 in (10.0, 9.5, 9.0, 8.0, 0.0)}
+    band = 20.0 * mod.BOUND_BAND  # within the band below u_max = 10
+    assert 10.0 - band < 9.5 and 9.0 == 10.0 - band
+    assert not torch.allclose(move[10.0], move[9.0]) and not torch.allclose(move[9.5], move[9.0])
+    assert torch.equal(move[9.0], move[8.0]) and torch.equal(move[8.0], move[0.0])
+
+    rng = np.random.default_rng(1)
+    x = np.concatenate([rng.uniform(-11, 11, (512, 1, 1)) + rng.normal(0, 0.3, (512, 5, 1)),
+                        rng.uniform(-5.5, 5.5, (512, 1, 1)) + rng.normal(0, 0.2, (512, 5, 1)),
+                        rng.normal(0, 1.0, (512, 5, 4))], axis=-1).astype(np.float32)
+    features = FeatureSpec(signals=mod.SIGNALS, window=5, n_u=2, n_y=2)
+    out = tmp_path / "bounds.onnx"
+    export_policy(policy, out, plant=load_plant_spec("distillation"), features=features, action_kind=mod.ACTION_KIND,
+                  record=ExportRecord(algorithm="imitation", command="test", seed=0, duration_s=0.0, arch="lstmsnn"),
+                  normalisation=policy.describe_normalisation())
+    opts = ort.SessionOptions()
+    opts.intra_op_num_threads = 1
+    got = ort.InferenceSession(str(out), opts, providers=["CPUExecutionProvider"]).run(None, {"features": x})[0]
+    with torch.no_grad():
+        want = policy(torch.from_numpy(x)).numpy()
+    assert np.max(np.abs(got - want) / (1 + np.abs(want))) <= 1e-5
+
+
 def _train(arch: str, data: list[str], out, *extra: str) -> int:
     return cli(["train", "imitation", "--arch", arch, "--plant", PLANT, "--data", *data, "--out", str(out),
                 "--epochs", "1", *extra])
@@ -281,12 +323,13 @@ def test_the_own_plant_recipe_via_cli_records_dagger_and_erasing(mpc_data, spec,
     out = tmp_path / "d.onnx"
     assert cli(["train", "imitation", "--arch", "lstmsnn", "--plant", PLANT, "--data", mpc_data, "--out", str(out),
                 "--epochs", "3", "--setpoint-history-erase", "0.5", "--dagger-rounds", "1", "--window-scale", "2",
-                "--dagger-dither", "0.2", "--quiet"]) == 0
+                "--dagger-dither", "0.2", "--bound-features", "--quiet"]) == 0
     manifest = json.loads((tmp_path / "d.manifest.json").read_text())
     tr = manifest["training"]
     assert tr["hyperparameters"]["dagger_rounds"] == 1 and tr["hyperparameters"]["setpoint_history_erase"] == 0.5
     assert "--window-scale 2 --setpoint-history-erase 0.5 --dagger-rounds 1 --dagger-dither 0.2" in tr["command"]
     assert tr["hyperparameters"]["dagger_dither"] == 0.2
+    assert tr["hyperparameters"]["bound_features"] is True and tr["command"].endswith("--bound-features --device auto")
     assert tr["metrics"]["dagger_windows"] > 0 and tr["metrics"]["epochs_run"] == 3
     assert manifest["features"]["window"] == 2 * default_window("lstmsnn", spec) == tr["hyperparameters"]["window"]
     for bad in (["--setpoint-history-erase", "1.5"], ["--dagger-rounds", "3"], ["--window-scale", "0"],
@@ -295,6 +338,10 @@ def test_the_own_plant_recipe_via_cli_records_dagger_and_erasing(mpc_data, spec,
         assert _train("lstmsnn", [mpc_data], tmp_path / "x.onnx", *bad) == 2
         err = capsys.readouterr().err
         assert bad[0] in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+    capsys.readouterr()
+    assert _train("nn", [mpc_data], tmp_path / "x.onnx", "--bound-features") == 2
+    err = capsys.readouterr().err
+    assert "--bound-features" in err and "'nn'" in err and len(err.strip().splitlines()) == 1
     core = ControllerCore.from_manifest(tmp_path / "d.onnx", plant_spec=spec)
     traj = run_closed_loop(Plant(spec), core, setpoint_schedule(2.0, 150, 1))
     assert np.all(np.isfinite(traj.u))

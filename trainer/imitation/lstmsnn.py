@@ -34,6 +34,17 @@ we changed, and why (docs/imitation.md measures each point):
    MSE shrinks the fit towards a timid controller; weighting samples by 1 + (du / rms du)^2 puts
    the loss on the set-point changes that decide the closed loop.
 
+6. **Bound indicators** (optional, ``bounds`` given; the trainer's ``Hyperparameters.bound_features``).
+   Shift-invariance hides where the input is, and on an ill-conditioned 2x2 plant that decides
+   the move: with one input at its bound, the teacher rests with the other where the error left
+   over is orthogonal to its column (du = 0 with e != 0), while with both inputs free the same
+   weak-direction error makes it creep towards the set point.  The model cannot tell the two
+   apart from differences and averages them into a creep far slower than the teacher's.  So each
+   input gets two indicators of u[k-1] lying within ``BOUND_BAND`` of the range from its upper or
+   lower bound (0 away from it, 1 on it), and the NN branch and the linear path also read the
+   present features multiplied by each indicator.  The products are zero wherever the present
+   features are, so rest on the set point still gives du = 0 exactly.
+
 Normalisation (buffers, so the exported graph takes engineering units): each feature is divided by
 its training-set root mean square (no centring, which keeps rest at zero), and du is rescaled by
 its root mean square.
@@ -52,11 +63,15 @@ ACTION_KIND = "increment"
 LSTM_HIDDEN = (20, 50)
 NN_HIDDEN = (20, 40)
 RIDGE = 1e-7  # only regularises the exact collinearity e[j] = e[k] + dsp[j] - dy[j]; 1e-3 attenuated the fit (docs)
+# Where an input counts as at its bound (point 6): the teacher rests exactly on it, and approaches it
+# at up to its rate limit, so the band needs only to be wide enough to ramp, not to anticipate.
+BOUND_BAND = 0.05
 
 
 class LSTMSNNPolicy(nn.Module):
     def __init__(self, n_u: int = 1, n_y: int = 1, window: int = WINDOW,
-                 lstm_hidden: tuple[int, int] = LSTM_HIDDEN, nn_hidden: tuple[int, int] = NN_HIDDEN) -> None:
+                 lstm_hidden: tuple[int, int] = LSTM_HIDDEN, nn_hidden: tuple[int, int] = NN_HIDDEN,
+                 bounds: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         super().__init__()
         if window < 2:
             raise ValueError("LSTMSNN needs a window of at least 2 samples (its features are differences)")
@@ -66,19 +81,28 @@ class LSTMSNNPolicy(nn.Module):
         self.register_buffer("z_std", torch.ones(n_feat))
         self.register_buffer("now_std", torch.ones(n_now))
         self.register_buffer("a_std", torch.ones(n_u))
+        self.bound_features = bounds is not None
+        n_gated = 2 * n_u * n_now if self.bound_features else 0  # present features x indicators (point 6)
+        if self.bound_features:
+            lo, hi = (torch.as_tensor(np.asarray(b, float).reshape(n_u), dtype=torch.float32) for b in bounds)
+            if not torch.all(hi > lo):
+                raise ValueError(f"bound features need u_max > u_min for every input, got {lo.tolist()}, {hi.tolist()}")
+            self.register_buffer("u_lo", lo)
+            self.register_buffer("u_hi", hi)
+            self.register_buffer("u_band", BOUND_BAND * (hi - lo))
         # LSTM branch: past actions and outputs over the window (the paper's "trend of the past
         # control actions").  Two single-layer LSTMs because the layers have different widths.
         # bias=False everywhere: zero features in, exactly zero out (docstring, point 3).
         self.lstm1 = nn.LSTM(n_feat, lstm_hidden[0], batch_first=True, bias=False)
         self.lstm2 = nn.LSTM(lstm_hidden[0], lstm_hidden[1], batch_first=True, bias=False)
         # NN branch: present output and target.
-        self.nn = nn.Sequential(nn.Linear(n_now, nn_hidden[0], bias=False), nn.Tanh(),
+        self.nn = nn.Sequential(nn.Linear(n_now + n_gated, nn_hidden[0], bias=False), nn.Tanh(),
                                 nn.Linear(nn_hidden[0], nn_hidden[1], bias=False), nn.Tanh())
         # Learned combination: one linear layer over [LSTM branch, NN branch, linear path], held
         # as two blocks of its weight matrix so that the linear-path block, which starts at its
         # ridge-regression optimum, can be given a smaller learning rate (the trainer's
         # ``linear_path_lr_scale``).
-        self.n_lin = window * n_feat
+        self.n_lin = window * n_feat + n_gated
         self.combine = nn.Linear(lstm_hidden[1] + nn_hidden[1], n_u, bias=False)
         self.linear_path = nn.Linear(self.n_lin, n_u, bias=False)
         with torch.no_grad():  # start from the linear path alone; init_linear_path sets it
@@ -94,15 +118,30 @@ class LSTMSNNPolicy(nn.Module):
         now = torch.cat([sp[:, -1] - y[:, -1], y[:, -1] - y[:, -2], sp[:, -1] - sp[:, -2]], dim=-1)
         return seq, now
 
-    def _branches(self, z: torch.Tensor, now: torch.Tensor) -> torch.Tensor:
+    def at_bounds(self, u_prev: torch.Tensor) -> torch.Tensor:
+        """(B, n_u) input u[k-1] -> (B, 2 n_u): per input 1 on its upper (then lower) bound, 0 beyond the band."""
+        upper = torch.clamp(1.0 - (self.u_hi - u_prev) / self.u_band, 0.0, 1.0)
+        lower = torch.clamp(1.0 - (u_prev - self.u_lo) / self.u_band, 0.0, 1.0)
+        return torch.cat([upper, lower], dim=-1)
+
+    def _inputs(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Normalised (LSTM rows, NN-branch input, linear-path input) of an engineering-unit window."""
+        seq, now = self.features(x)
+        z, now = seq / self.z_std, now / self.now_std
+        lin = z.flatten(1)
+        if self.bound_features:
+            gated = (now[:, :, None] * self.at_bounds(x[:, -1, :self.n_u])[:, None, :]).flatten(1)
+            now, lin = torch.cat([now, gated], dim=-1), torch.cat([lin, gated], dim=-1)
+        return z, now, lin
+
+    def _branches(self, z: torch.Tensor, now: torch.Tensor, lin: torch.Tensor) -> torch.Tensor:
         h, _ = self.lstm1(z)
         h, _ = self.lstm2(h)
         branches = torch.cat([h[:, -1, :], self.nn(now)], dim=-1)
-        return self.combine(branches) + self.linear_path(z.flatten(1))
+        return self.combine(branches) + self.linear_path(lin)
 
     def forward_normalised(self, x: torch.Tensor) -> torch.Tensor:
-        seq, now = self.features(x)
-        return self._branches(seq / self.z_std, now / self.now_std)
+        return self._branches(*self._inputs(x))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """(batch, W, width) window in engineering units -> (batch, n_u) du[k]."""
@@ -132,9 +171,7 @@ class LSTMSNNPolicy(nn.Module):
         times with those targets moved to the fit's own prediction whenever it lies beyond them
         (a censored least-squares fit: beyond the limit the runtime clips, so any such value is right).
         """
-        x = torch.as_tensor(windows, dtype=torch.float32)
-        seq, _ = self.features(x)
-        z = (seq / self.z_std).flatten(1).double()
+        z = self._inputs(torch.as_tensor(windows, dtype=torch.float32))[2].double()
         t = torch.as_tensor(actions, dtype=torch.float64) / self.a_std.double()
         wt = torch.ones(len(z), 1, dtype=torch.float64) if weights is None else \
             torch.as_tensor(weights, dtype=torch.float64).reshape(-1, 1) / float(np.mean(weights))
@@ -151,11 +188,16 @@ class LSTMSNNPolicy(nn.Module):
         return float(1 - (wt * resid.pow(2)).mean() / (wt * t.pow(2)).mean())
 
     def describe_normalisation(self) -> str:
-        return ("shift-invariant features computed inside the graph from the engineering-unit window "
+        text = ("shift-invariant features computed inside the graph from the engineering-unit window "
                 "(u[j-1]-u[k-1], y[j]-y[k], y_sp[j]-y_sp[k], y_sp[j]-y[j]) and divided by their training-set "
                 f"RMS {self.z_std.tolist()}; NN-branch features (e[k], dy[k], dsp[k]) by {self.now_std.tolist()}; "
                 f"output du = net * {self.a_std.tolist()}")
+        if self.bound_features:
+            text += (f"; bound indicators of u[k-1] within {BOUND_BAND:g} of the range of u_max {self.u_hi.tolist()} "
+                     f"and u_min {self.u_lo.tolist()} multiply the normalised NN-branch features")
+        return text
 
 
-def build(n_u: int = 1, n_y: int = 1, window: int = WINDOW) -> LSTMSNNPolicy:
-    return LSTMSNNPolicy(n_u=n_u, n_y=n_y, window=window)
+def build(n_u: int = 1, n_y: int = 1, window: int = WINDOW,
+          bounds: tuple[np.ndarray, np.ndarray] | None = None) -> LSTMSNNPolicy:
+    return LSTMSNNPolicy(n_u=n_u, n_y=n_y, window=window, bounds=bounds)

@@ -85,6 +85,10 @@ class Hyperparameters:
     # Noise on the student's moves in the DAgger rollouts, as a fraction of the rate limit
     # (trainer.imitation.dagger.collect: fast input motion in the windows, with the teacher's answer).
     dagger_dither: float = 0.0
+    # LSTMSNN only: tell the model where u[k-1] lies against the teacher's bounds (lstmsnn
+    # docstring, point 6).  Shift-invariant features cannot, and on ill-conditioned 2x2 plants the
+    # teacher's move in the weak direction depends on whether the other input rests on a bound.
+    bound_features: bool = False
 
     @classmethod
     def for_arch(cls, arch: str, **overrides) -> Hyperparameters:
@@ -394,11 +398,12 @@ def _dagger_round(plant: PlantSpec, spec: FeatureSpec, hp: Hyperparameters, run:
     from neuroctl.trainer.imitation.dagger import collect
 
     bounds = teacher_bounds(run, plant)
+    levels = run.meta.get("levels", "diagonal")  # the rollouts' set points are drawn as the data's
     calls = iter(range(hp.dagger_rounds))
 
     def augment(policy):
         x, a, c = collect(policy, plant, spec, seed=hp.seed * 1000 + next(calls), bounds=bounds,
-                          dither=hp.dagger_dither)
+                          dither=hp.dagger_dither, levels=levels)
         policy.train()
         if not hp.censor_at_limits:
             c = np.zeros_like(c)
@@ -433,6 +438,8 @@ def train_imitation(arch: str, plant_name: str, data: list[str], out: str, hp: H
     if stateful and arch not in STATEFUL_ARCHS:
         raise UserError(f"--stateful needs an architecture whose LSTM rows do not change once read "
                         f"({', '.join(STATEFUL_ARCHS)}); {arch!r} reruns its window every sample")
+    if hp.bound_features and arch != "lstmsnn":
+        raise UserError(f"--bound-features is an option of --arch lstmsnn, not of {arch!r}")
     if arch in ("lstmsnn", "lstmsnn_inc") and window < 2:
         raise UserError("--window must be >= 2 for lstmsnn (its features are differences along the window)")
     spec = FeatureSpec(signals=mod.SIGNALS, window=window, n_u=plant.n_u, n_y=plant.n_y, ts=plant.ts)
@@ -442,7 +449,8 @@ def train_imitation(arch: str, plant_name: str, data: list[str], out: str, hp: H
         c_t, c_v = np.zeros_like(c_t), np.zeros_like(c_v)
     x_t = erase_setpoint_history(spec, x_t, hp.setpoint_history_erase, hp.seed + 1)
 
-    policy = mod.build(plant.n_u, plant.n_y, window)
+    bounds = {"bounds": teacher_bounds(runs[0], plant)[:2]} if hp.bound_features else {}
+    policy = mod.build(plant.n_u, plant.n_y, window, **bounds)
     policy.fit_normalisation(x_t, a_t)
     rms = np.sqrt(np.mean(a_t**2, axis=0)) + 1e-9
     w_t = sample_weights(a_t, hp.sample_weighting, rms)
