@@ -22,6 +22,14 @@ Set-point profiles (trainer/setpoints.py):
   sine           sine segments, periods 10 to 1000 samples, joined without jumps
   sine_and_jump  a jump sequence with a smaller sine on top
 
+Levels of a jump on a plant with several outputs (--levels):
+  diagonal       output 0 drawn from its range, the others within 10 % of the range of it
+                 (default; the distillation column's reachable set points lie there)
+  reachable      a third of the levels are steady outputs K u of inputs drawn inside 85 % of
+                 the input box instead: the strong direction of an ill-conditioned plant,
+                 whichever it is (docs/own-plant.md); the DAgger rollouts of a training on
+                 such data draw their set points the same way
+
 Output noise: by default a small Gaussian measurement noise of variance 1e-4 (sigma 0.01) is
 added, as in the source work; --output-noise 0 records a noise-free run.  The same --seed gives
 bit-identical arrays (set points and noise both follow from it).
@@ -40,6 +48,8 @@ PROFILES = ("jump", "sine", "sine_and_jump")
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--plant", required=True, help="shipped plant name (see 'neuroctl plants') or a plant YAML path")
     p.add_argument("--profile", required=True, choices=PROFILES, help="set-point sequence family")
+    p.add_argument("--levels", default="diagonal", choices=("diagonal", "reachable"),
+                   help="how a jump's levels are drawn on a plant with several outputs (default diagonal; see below)")
     p.add_argument("--samples", type=int, default=100_000, help="closed-loop samples to record (default 100000)")
     p.add_argument("--seed", type=int, default=0, help="seed of the set points and the noise (default 0)")
     p.add_argument("--out", required=True, metavar="FILE.npz", help="data-set file to write")
@@ -68,7 +78,8 @@ def main(args: argparse.Namespace) -> int:
         raise UserError(str(exc)) from None
     noise = DEFAULT_OUTPUT_VARIANCE if args.output_noise is None else args.output_noise
     t0 = time.perf_counter()
-    data = generate(args.plant, args.profile, args.samples, args.seed, noise, settings, progress=progress(args))
+    data = generate(args.plant, args.profile, args.samples, args.seed, noise, settings, progress=progress(args),
+                    levels=args.levels)
     elapsed = time.perf_counter() - t0
     path = save_dataset(args.out, data)
     solver = data.meta["solver"]

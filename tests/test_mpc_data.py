@@ -83,6 +83,38 @@ def test_profiles_respect_their_bands():
     assert col.shape == (5000, 2) and np.abs(col[:, 0] - col[:, 1]).max() <= 0.5 + 1e-12
 
 
+def test_reachable_levels_are_steady_outputs_inside_the_input_box_and_the_default_is_unchanged():
+    """``levels="reachable"`` on an ill-conditioned 2x2 plant: about MIMO_REACHABLE_SHARE of the
+    samples hold outputs K u with u inside MIMO_INPUT_FRACTION of the input box (the diagonal
+    levels mostly need inputs outside it); a single-output plant and the default draw what they did."""
+    from neuroctl.trainer import setpoints
+
+    ill = load_plant_spec(str(Path(__file__).resolve().parents[1] / "suites/generality/mimo_ill_11_19.yaml"))
+    gain = setpoints.steady_gain(ill)
+    centre, half = 0.5 * (ill.u_min + ill.u_max), 0.5 * setpoints.MIMO_INPUT_FRACTION * (ill.u_max - ill.u_min)
+
+    def share_inside(levels: str) -> float:
+        prof = make_profile("jump", 400000, np.random.default_rng(4), ill, levels)
+        assert np.all((prof >= ill.y_min) & (prof <= ill.y_max))
+        u = np.linalg.solve(gain, prof.T).T
+        return float(np.mean(np.all(np.abs(u - centre) <= half * (1 + 1e-9), axis=1)))
+
+    diagonal, reachable = share_inside("diagonal"), share_inside("reachable")
+    assert diagonal < 0.1
+    assert abs(reachable - diagonal - setpoints.MIMO_REACHABLE_SHARE) < 0.1
+    for name in ("jump", "sine_and_jump"):
+        siso = load_plant_spec("siso")
+        assert np.array_equal(make_profile(name, 3000, np.random.default_rng(1), siso, "reachable"),
+                              make_profile(name, 3000, np.random.default_rng(1), siso))
+        col = load_plant_spec("distillation")
+        assert np.array_equal(make_profile(name, 3000, np.random.default_rng(1), col, "diagonal"),
+                              make_profile(name, 3000, np.random.default_rng(1), col))
+    with pytest.raises(UserError, match="diagonal, reachable"):
+        make_profile("jump", 10, np.random.default_rng(0), ill, "radial")
+    data = generate(ill, "jump", 400, seed=2, levels="reachable")
+    assert data.meta["levels"] == "reachable" and "levels" not in generate(ill, "jump", 400, seed=2).meta
+
+
 def test_bad_profile_names_the_choices():
     with pytest.raises(UserError, match="jump, sine, sine_and_jump"):
         make_profile("ramp", 10, np.random.default_rng(0), PM)

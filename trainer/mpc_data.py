@@ -70,11 +70,13 @@ def generate(
     output_variance: float = DEFAULT_OUTPUT_VARIANCE,
     settings: MPCSettings | None = None,
     progress: bool = False,
+    levels: str = "diagonal",
 ) -> Dataset:
     """One closed-loop MPC run of ``samples`` steps along a ``profile`` set-point sequence.
 
     The seed fixes both the set points and the measurement noise (two independent streams), so
-    the arrays are bit-identical for the same arguments.
+    the arrays are bit-identical for the same arguments.  ``levels``: ``trainer.setpoints``; the
+    file's meta records it unless it is the default, so older files read the same.
     """
     spec = load_plant_spec(plant) if isinstance(plant, str) else plant
     if samples < 1:
@@ -82,7 +84,7 @@ def generate(
     if output_variance < 0:
         raise UserError(f"--output-noise is a variance and must be >= 0, got {output_variance}")
     profile_seq, noise_seq = np.random.SeedSequence(seed).spawn(2)
-    y_sp = make_profile(profile, samples, np.random.default_rng(profile_seq), spec)
+    y_sp = make_profile(profile, samples, np.random.default_rng(profile_seq), spec, levels)
     sim = Plant(spec, seed=int(noise_seq.generate_state(1)[0]), output_variance=output_variance,
                 input_variance=0.0)
     mpc = MPC(spec, settings).setup()
@@ -98,6 +100,7 @@ def generate(
         "outputs": list(spec.outputs),
         "samples": samples,
         "profile": profile,
+        **({"levels": levels} if levels != "diagonal" else {}),
         "seed": seed,
         "output_variance": float(output_variance),
         "y0": spec.y0.tolist(),

@@ -12,6 +12,13 @@ sign (so set points 5 and 10 lie outside the data, as in the paper).  For any ot
 band is the description's ``output_range`` and there is no excluded zone.  On a multivariable
 plant output 0 follows the family and every other output stays within 10 % of the range of it,
 because an ill-conditioned plant (the distillation column) cannot reach arbitrary combinations.
+
+Those ``diagonal`` levels lie along the weak direction of some ill-conditioned plants and leave
+their strong direction unvisited: set points there came out far from anything the model had seen.
+With ``levels="reachable"`` a third of the levels of a multivariable jump are instead steady
+outputs K u of inputs drawn uniformly inside ``MIMO_INPUT_FRACTION`` of the input box, which lands
+mostly in the plant's strong direction, whichever it is.  (Levels drawn along K's weak input
+direction as well were tried and made the learnt controllers worse: docs/generality.md.)
 """
 
 from __future__ import annotations
@@ -27,6 +34,10 @@ from neuroctl.sim_bridge.plant import discrete_model
 PERIOD_RANGE = (10.0, 1000.0)       # sine periods, samples (thesis)
 PUBLISHED_LEVELS = {"paper_machine": (0.2, 3.0)}  # |level| in [lo, hi], either sign
 MIMO_SPREAD = 0.1                   # other outputs within this fraction of the range of output 0
+LEVELS = ("diagonal", "reachable")
+MIMO_REACHABLE_SHARE = 1 / 3        # with levels="reachable": MIMO jump levels drawn as steady outputs K u
+MIMO_INPUT_FRACTION = 0.85          # ... of inputs inside this fraction of the input box, about its centre
+MIMO_CANDIDATES = 64                # inputs drawn for one such level before keeping the diagonal one
 
 
 def settle_samples(spec: PlantSpec) -> int:
@@ -70,13 +81,44 @@ def _level(rng: np.random.Generator, lo: float, hi: float, dead: float) -> float
     return float(mag if rng.random() < 0.5 else -mag)
 
 
-def jump(n: int, rng: np.random.Generator, spec: PlantSpec) -> np.ndarray:
+def jump(n: int, rng: np.random.Generator, spec: PlantSpec, levels: str = "diagonal") -> np.ndarray:
     lo, hi, dead = band(spec)
     out = np.empty(n)
     b = _holds(n, rng, spec)
     for s, e in zip(b[:-1], b[1:]):
         out[s:e] = _level(rng, lo, hi, dead)
-    return _spread(out, n, rng, spec)
+    out = _spread(out, n, rng, spec)
+    if spec.n_y > 1 and levels == "reachable":
+        _reachable_levels(out, b, rng, spec)
+    return out
+
+
+def steady_gain(spec: PlantSpec) -> np.ndarray | None:
+    """(n_y, n_u) steady-state gain of the discrete model; None for a plant with an integrator."""
+    a, b, c = discrete_model(spec)
+    try:
+        return c @ np.linalg.solve(np.eye(a.shape[0]) - a, b)
+    except np.linalg.LinAlgError:
+        return None
+
+
+def _reachable_levels(out: np.ndarray, bounds: np.ndarray, rng: np.random.Generator, spec: PlantSpec) -> None:
+    """Replace about MIMO_REACHABLE_SHARE of the holds [bounds[i], bounds[i+1]) of ``out`` by a
+    steady output K u inside the output range, u inside MIMO_INPUT_FRACTION of the input box; a
+    hold none of whose MIMO_CANDIDATES inputs gives an output inside the range keeps its level."""
+    gain = steady_gain(spec)
+    if gain is None:
+        return
+    u_lo, u_hi = np.asarray(spec.u_min, float), np.asarray(spec.u_max, float)
+    mid, half = 0.5 * (u_lo + u_hi), 0.5 * MIMO_INPUT_FRACTION * (u_hi - u_lo)
+    for s, e in zip(bounds[:-1], bounds[1:]):
+        if rng.random() >= MIMO_REACHABLE_SHARE:
+            continue
+        u = rng.uniform(mid - half, mid + half, size=(MIMO_CANDIDATES, spec.n_u))
+        y = u @ gain.T
+        inside = np.flatnonzero(np.all((y >= spec.y_min) & (y <= spec.y_max), axis=1))
+        if inside.size:
+            out[s:e] = y[inside[0]]
 
 
 def _wave(n: int, rng: np.random.Generator, lo: float, hi: float, v: float, min_len: int) -> np.ndarray:
@@ -101,16 +143,17 @@ def _wave(n: int, rng: np.random.Generator, lo: float, hi: float, v: float, min_
     return out
 
 
-def sine(n: int, rng: np.random.Generator, spec: PlantSpec) -> np.ndarray:
+def sine(n: int, rng: np.random.Generator, spec: PlantSpec, levels: str = "diagonal") -> np.ndarray:
+    """``levels`` concerns jumps only: a sine's outputs move together whatever it says."""
     lo, hi, _ = band(spec)
     start = float(rng.uniform(lo + 0.25 * (hi - lo), hi - 0.25 * (hi - lo)))
     return _spread(_wave(n, rng, lo, hi, start, hold_range(spec)[0]), n, rng, spec)
 
 
-def sine_and_jump(n: int, rng: np.random.Generator, spec: PlantSpec) -> np.ndarray:
+def sine_and_jump(n: int, rng: np.random.Generator, spec: PlantSpec, levels: str = "diagonal") -> np.ndarray:
     """A jump sequence plus a sine of at most a quarter of the band's half-width, kept in the band."""
     lo, hi, _ = band(spec)
-    base = jump(n, rng, spec)
+    base = jump(n, rng, spec, levels)
     q = 0.125 * (hi - lo)
     wave = _wave(n, rng, -q, q, 0.0, hold_range(spec)[0])
     return np.clip(base + wave[:, None], _col(spec, "y_min", lo), _col(spec, "y_max", hi))
@@ -135,16 +178,18 @@ def _spread(y0: np.ndarray, n: int, rng: np.random.Generator, spec: PlantSpec) -
     return out
 
 
-PROFILES: dict[str, Callable[[int, np.random.Generator, PlantSpec], np.ndarray]] = {
+PROFILES: dict[str, Callable[..., np.ndarray]] = {
     "jump": jump, "sine": sine, "sine_and_jump": sine_and_jump,
 }
 
 
-def make_profile(name: str, n: int, rng: np.random.Generator, spec: PlantSpec) -> np.ndarray:
-    """Set points y_sp[0..n-1], shape (n, n_y), of the family ``name``."""
+def make_profile(name: str, n: int, rng: np.random.Generator, spec: PlantSpec, levels: str = "diagonal") -> np.ndarray:
+    """Set points y_sp[0..n-1], shape (n, n_y), of the family ``name`` (``levels``: module docstring)."""
     if name not in PROFILES:
         raise UserError(f"unknown set-point profile {name!r}; choose one of: {', '.join(PROFILES)}")
+    if levels not in LEVELS:
+        raise UserError(f"unknown set-point levels {levels!r}; choose one of: {', '.join(LEVELS)}")
     if n < 1:
         raise UserError(f"a profile needs at least 1 sample, got {n}")
-    out = PROFILES[name](n, rng, spec)
+    out = PROFILES[name](n, rng, spec, levels)
     return np.ascontiguousarray(out.reshape(n, spec.n_y))

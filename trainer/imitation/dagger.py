@@ -43,7 +43,7 @@ def rollout_length(plant: PlantSpec) -> int:
 @torch.no_grad()
 def collect(policy: torch.nn.Module, plant: PlantSpec, spec: FeatureSpec, seed: int,
             bounds: tuple[np.ndarray, np.ndarray, np.ndarray],
-            dither: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            dither: float = 0.0, levels: str = "diagonal") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """One round: windows the student met (N, W, width), the teacher's du there (N, n_u), and
     where the teacher's move sat at a limit (N, n_u; +1/-1/0, as ``limit_signs``).
 
@@ -53,6 +53,7 @@ def collect(policy: torch.nn.Module, plant: PlantSpec, spec: FeatureSpec, seed: 
     the windows hold little fast input motion, and nothing tells the model how little to react
     to it; a model that over-reacts there cycles at high frequency on a plant with long dead
     time.  Dithered rollouts put such motion in its windows, with the teacher's answer to it.
+    ``levels``: how the rollouts' jump set points are drawn (``trainer.setpoints``), as the data's.
     """
     from neuroctl.sim_bridge.plant import Plant
     from neuroctl.trainer.mpc import MPC, MPCSettings
@@ -60,7 +61,7 @@ def collect(policy: torch.nn.Module, plant: PlantSpec, spec: FeatureSpec, seed: 
 
     steps, n_u = rollout_length(plant), plant.n_u
     rngs = [np.random.default_rng(s) for s in np.random.SeedSequence([seed, 0xDA66E2]).spawn(ROLLOUTS)]
-    y_sp = np.stack([make_profile("jump", steps, r, plant) for r in rngs], axis=1)      # (T, R, n_y)
+    y_sp = np.stack([make_profile("jump", steps, r, plant, levels) for r in rngs], axis=1)      # (T, R, n_y)
     u_min, u_max, du_max = bounds
     settings = MPCSettings(u_min=u_min.tolist(), u_max=u_max.tolist(), du_max=du_max.tolist())
     kick = np.random.default_rng([seed, 0xD1]).standard_normal((steps, ROLLOUTS, n_u)) * dither * plant.du_max
