@@ -8,7 +8,7 @@ from neuroctl.runtime.plant_spec import load_plant_spec
 from neuroctl.runtime.yamlconf import UserError
 from neuroctl.sim_bridge.families import generate, write_plants
 from neuroctl.trainer.imitation.train import default_window
-from neuroctl.trainer.suite import IMITATION_SISO, Budget, load_suite, markdown, plan, run_suite
+from neuroctl.trainer.suite import IMITATION_SISO, Budget, load_suite, markdown, plan, run_job, run_suite
 
 TINY = Budget(samples=1500, epochs=2, eval_steps=200)   # 2 epochs: one DAgger round between them
 
@@ -60,6 +60,39 @@ def test_local_ray_gives_the_same_table_as_two_workers_and_runs_resume(tmp_path)
     again = run_suite(pool_jobs, workers=1)
     assert [j.result_path.stat().st_mtime_ns for j in pool_jobs] == stamps
     assert json.dumps(again[0]["summary"]) == json.dumps(pool[0]["summary"])
+
+
+def test_a_2x2_plant_trains_with_bound_indicators_on_reachable_levels(tmp_path):
+    """The recipe's multivariable half reaches the model: its manifest has the bound indicators
+    and the teacher's bounds, the recorded command both flags, and the model runs within them."""
+    plants = generate("mimo_ill", 1, 5)
+    plants[0].setpoints = plants[0].setpoints[:1]
+    job = plan(load_suite(write_plants(plants, tmp_path / "suite", "tiny", "test")), "lstmsnn", tmp_path / "out", 0,
+               TINY)[0]
+    result = run_job(job)
+    manifest = json.loads((job.result_path.parent / result["model"]).with_suffix(".manifest.json").read_text())
+    training = manifest["training"]
+    assert training["hyperparameters"]["bound_features"] is True
+    assert manifest["features"]["window"] == 2 * default_window("lstmsnn", load_plant_spec(job.plant.path))
+    assert "bound indicators" in manifest["normalisation"]["description"]
+    assert " --levels reachable " in training["command"]
+    assert training["command"].endswith(" --window-scale 2 --bound-features")
+    assert result["summary"]["bound_violations"] == 0
+
+
+def test_eval_runs_grow_until_the_teacher_has_settled():
+    """OE is read at steady state: a run too short for the MPC to settle is repeated twice as long
+    (both controllers), up to EVAL_STEPS_GROWTH x; one long enough keeps its length."""
+    from neuroctl.trainer.suite import EVAL_STEPS_GROWTH, OE_FRACTION, evaluate_model
+
+    spec = load_plant_spec("siso")
+    short, settled = evaluate_model("mpc", spec, [(5.0,)], 10)[0], evaluate_model("mpc", spec, [(5.0,)], 400)[0]
+    assert settled["steps"] == 400 and len(settled["model_y"]) == 400
+    assert 10 < short["steps"] <= EVAL_STEPS_GROWTH * 10
+    assert len(short["model_y"]) == len(short["mpc_y"]) == short["steps"]
+    span = float(spec.y_max[0] - spec.y_min[0])
+    assert short["mpc"]["oe"][0] / span <= OE_FRACTION or short["steps"] == EVAL_STEPS_GROWTH * 10
+    assert short["mse_ratio"] == 1.0
 
 
 def test_sigterm_to_the_runner_stops_its_workers(tmp_path):

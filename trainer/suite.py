@@ -46,6 +46,7 @@ from neuroctl.runtime.yamlconf import ConfigError, Section, UserError, load_yaml
 ALGOS = ("lstmsnn", "ddpg")
 OE_FRACTION = 0.002     # goal: OE <= this x output span
 MSE_RATIO = 1.05        # goal (imitation): MSE <= this x the MPC teacher's
+EVAL_STEPS_GROWTH = 8   # an eval run is lengthened (x2 at a time) up to this factor until the MPC has settled
 PROFILES = ("jump", "sine", "sine_and_jump")
 # The imitation recipe for a plant of one's own (docs/own-plant.md gives the same commands).
 # The jump set is recorded without measurement noise: the step transients, which decide the
@@ -62,16 +63,33 @@ IMITATION_SETPOINT_HISTORY_ERASE = 0.5
 # Three DAgger rounds (trainer.imitation.dagger): behaviour cloning alone left a limit cycle on
 # plants with long dead time and a tight rate limit, states its teacher's data never shows.
 IMITATION_DAGGER_ROUNDS = 3
-# Single-output plants only, against the limit cycle on long dead time (docs/generality.md, "What
+# Single-output plants, against the limit cycle on long dead time (docs/generality.md, "What
 # changed"): twice the derived window (the derived one, state + 1 rows, reads the state through a
 # high-gain inverse), and DAgger rollouts dithered by 0.2 x the rate limit (the teacher's answer to
-# fast input motion).  On 2x2 plants each was worse where tried, so they keep neither.
+# fast input motion; on 2x2 plants it was worse where tried).
 IMITATION_SISO = {"window_scale": 2, "dagger_dither": 0.2}
+# Plants with several outputs: the model also sees where each input lies against its bounds
+# (lstmsnn docstring, point 6), and a third of the jump levels are reachable steady outputs K u
+# (trainer.setpoints), which visit the strong direction of an ill-conditioned plant.  The doubled
+# window reads the slow creep of the weak direction better (mimo_ill_11_03 1.18 -> 1.05).
+IMITATION_MIMO = {"window_scale": 2, "bound_features": True}
+MIMO_LEVELS = "reachable"
 
 
 def shape_options(n_y: int) -> dict:
     """The recipe's ``Hyperparameters`` that depend on the plant's number of outputs."""
-    return IMITATION_SISO if n_y == 1 else {}
+    return IMITATION_SISO if n_y == 1 else IMITATION_MIMO
+
+
+def data_levels(n_y: int) -> str:
+    """How the recipe's data sets draw their jump levels (``neuroctl mpc-data --levels``)."""
+    return "diagonal" if n_y == 1 else MIMO_LEVELS
+
+
+def _flags(options: dict) -> str:
+    """``Hyperparameters`` overrides as ``neuroctl train imitation`` flags."""
+    return "".join(f" --{key.replace('_', '-')}" + ("" if value is True else f" {value}")
+                   for key, value in options.items())
 
 
 def recipe(algo: str, n_y: int) -> dict:
@@ -81,7 +99,8 @@ def recipe(algo: str, n_y: int) -> dict:
         return {}
     fixed = {"output_variance": PROFILE_OUTPUT_VARIANCE, "epochs": IMITATION_EPOCHS, "batch": IMITATION_BATCH,
              "setpoint_history_erase": IMITATION_SETPOINT_HISTORY_ERASE, "dagger_rounds": IMITATION_DAGGER_ROUNDS}
-    return fixed | shape_options(n_y)
+    levels = {} if data_levels(n_y) == "diagonal" else {"levels": data_levels(n_y)}  # keeps older keys valid
+    return fixed | shape_options(n_y) | levels
 
 
 # -- the suite file ----------------------------------------------------------------------------
@@ -185,7 +204,7 @@ def _train_lstmsnn(job: JobSpec, spec, work: Path) -> tuple[Path, dict]:
         path = work / f"{spec.name}_{profile}.npz"
         variance = PROFILE_OUTPUT_VARIANCE.get(profile, DEFAULT_OUTPUT_VARIANCE)
         save_dataset(path, generate(spec, profile, job.budget.samples, seed=job.seed * 10 + i + 1,
-                                    output_variance=variance))
+                                    output_variance=variance, levels=data_levels(spec.n_y)))
         data.append(str(path))
     epochs = job.budget.epochs or IMITATION_EPOCHS
     hp = Hyperparameters.for_arch("lstmsnn", seed=job.seed, epochs=epochs, batch_size=IMITATION_BATCH,
@@ -193,12 +212,13 @@ def _train_lstmsnn(job: JobSpec, spec, work: Path) -> tuple[Path, dict]:
                                   dagger_rounds=min(IMITATION_DAGGER_ROUNDS, epochs - 1),
                                   **shape_options(spec.n_y))
     out = work / f"{spec.name}_lstmsnn.onnx"
-    command = (f"neuroctl suite run {job.plant.name}: neuroctl mpc-data --samples {job.budget.samples} (x3 profiles,"
+    command = (f"neuroctl suite run {job.plant.name}: neuroctl mpc-data --samples {job.budget.samples}"
+               f" --levels {data_levels(spec.n_y)} (x3 profiles,"
                f" jump with --output-noise 0); neuroctl train imitation --arch lstmsnn --seed {job.seed}"
                f" --epochs {epochs} --batch-size {IMITATION_BATCH}"
                f" --setpoint-history-erase {IMITATION_SETPOINT_HISTORY_ERASE}"
                f" --dagger-rounds {hp.dagger_rounds}")
-    command += "".join(f" --{key.replace('_', '-')} {value}" for key, value in shape_options(spec.n_y).items())
+    command += _flags(shape_options(spec.n_y))
     res = train_imitation("lstmsnn", job.plant.path, data, str(out), hp, "cpu", command)
     for d in data:  # the data sets are reproducible from the seed; keep the result folder small
         Path(d).unlink()
@@ -228,26 +248,40 @@ TRAINERS: dict[str, Callable] = {"lstmsnn": _train_lstmsnn, "ddpg": _train_ddpg}
 
 
 def evaluate_model(model: str | Path, spec, setpoints, steps: int) -> list[dict]:
-    """The model and the MPC teacher at each set point from rest (``neuroctl eval``'s runs)."""
+    """The model and the MPC teacher at each set point from rest (``neuroctl eval``'s runs).
+
+    OE is an offset, so it is read once the teacher has settled: where the MPC's own OE after
+    ``steps`` samples is above the goal (an ill-conditioned plant's weak direction can creep for
+    thousands of samples), both runs are repeated twice as long, up to ``EVAL_STEPS_GROWTH`` times
+    ``steps``; each run records the length it used."""
     from neuroctl.sim_bridge.closed_loop import run_closed_loop, run_metrics, setpoint_schedule
     from neuroctl.sim_bridge.plant import Plant
     from neuroctl.trainer.controllers import make_controller
 
     span = spec.y_max - spec.y_min
+
+    def run(ctl: str, sp, n: int) -> tuple[dict, Any]:
+        traj = run_closed_loop(Plant(spec, seed=0), make_controller(ctl, spec), setpoint_schedule(sp, n, spec.n_y))
+        m = run_metrics(traj, spec.u_min, spec.u_max, spec.du_max)
+        m["mse_norm"] = float(np.sum(np.array(m["mse"]) / span**2))
+        at_bound = (traj.u <= spec.u_min + 1e-6 * (spec.u_max - spec.u_min)) | (
+            traj.u >= spec.u_max - 1e-6 * (spec.u_max - spec.u_min))
+        m["samples_at_bound"] = int(np.any(at_bound, axis=1).sum())
+        return m, traj
+
     runs = []
     for sp in setpoints:
-        row: dict[str, Any] = {"setpoint": list(sp)}
-        for who, ctl in (("mpc", "mpc"), ("model", str(model))):
-            traj = run_closed_loop(Plant(spec, seed=0), make_controller(ctl, spec),
-                                   setpoint_schedule(sp, steps, spec.n_y))
-            m = run_metrics(traj, spec.u_min, spec.u_max, spec.du_max)
-            m["mse_norm"] = float(np.sum(np.array(m["mse"]) / span**2))
-            at_bound = (traj.u <= spec.u_min + 1e-6 * (spec.u_max - spec.u_min)) | (
-                traj.u >= spec.u_max - 1e-6 * (spec.u_max - spec.u_min))
-            m["samples_at_bound"] = int(np.any(at_bound, axis=1).sum())
+        n = steps
+        mpc, mpc_traj = run("mpc", sp, n)
+        while np.max(np.array(mpc["oe"]) / span) > OE_FRACTION and n < EVAL_STEPS_GROWTH * steps:
+            n *= 2
+            mpc, mpc_traj = run("mpc", sp, n)
+        ours, traj = run(str(model), sp, n)
+        row: dict[str, Any] = {"setpoint": list(sp), "steps": n}
+        for who, m, t in (("mpc", mpc, mpc_traj), ("model", ours, traj)):
             row[who] = m
-            row[f"{who}_y"] = traj.y.tolist()
-            row[f"{who}_u"] = traj.u.tolist()
+            row[f"{who}_y"] = t.y.tolist()
+            row[f"{who}_u"] = t.u.tolist()
         row["oe_over_span"] = float(np.max(np.array(row["model"]["oe"]) / span))
         row["mse_ratio"] = row["model"]["mse_norm"] / max(row["mpc"]["mse_norm"], 1e-300)
         runs.append(row)
