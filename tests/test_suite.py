@@ -53,7 +53,7 @@ def test_local_ray_gives_the_same_table_as_two_workers_and_runs_resume(tmp_path)
     assert all(r["training"]["dagger_windows"] > 0 for r in pool)          # the executors agree on DAgger too
     for r, job in zip(pool, pool_jobs):     # single-output plants: the recipe's window and dither
         manifest = json.loads((job.result_path.parent / r["model"]).with_suffix(".manifest.json").read_text())
-        assert manifest["features"]["window"] == 2 * default_window("lstmsnn", load_plant_spec(job.plant.path))
+        assert manifest["features"]["window"] == default_window("lstmsnn", load_plant_spec(job.plant.path))
         assert manifest["training"]["hyperparameters"]["dagger_dither"] == IMITATION_SISO["dagger_dither"] > 0
     # Resume: the finished results are reused, not recomputed.
     stamps = [j.result_path.stat().st_mtime_ns for j in pool_jobs]
@@ -73,10 +73,10 @@ def test_a_2x2_plant_trains_with_bound_indicators_on_reachable_levels(tmp_path):
     manifest = json.loads((job.result_path.parent / result["model"]).with_suffix(".manifest.json").read_text())
     training = manifest["training"]
     assert training["hyperparameters"]["bound_features"] is True
-    assert manifest["features"]["window"] == 2 * default_window("lstmsnn", load_plant_spec(job.plant.path))
+    assert manifest["features"]["window"] == default_window("lstmsnn", load_plant_spec(job.plant.path))
     assert "bound indicators" in manifest["normalisation"]["description"]
     assert " --levels reachable " in training["command"]
-    assert training["command"].endswith(" --window-scale 2 --bound-features")
+    assert training["command"].endswith(" --dagger-rounds 1 --bound-features")
     assert result["summary"]["bound_violations"] == 0
 
 

@@ -70,9 +70,9 @@ IMITATION_DAGGER_ROUNDS = 3
 IMITATION_SISO = {"window_scale": 2, "dagger_dither": 0.2}
 # Plants with several outputs: the model also sees where each input lies against its bounds
 # (lstmsnn docstring, point 6), and a third of the jump levels are reachable steady outputs K u
-# (trainer.setpoints), which visit the strong direction of an ill-conditioned plant.  The doubled
-# window reads the slow creep of the weak direction better (mimo_ill_11_03 1.18 -> 1.05).
-IMITATION_MIMO = {"window_scale": 2, "bound_features": True}
+# (trainer.setpoints), which visit the strong direction of an ill-conditioned plant.  They keep
+# the derived window: twice it passed mimo_ill_11_03 but failed 11_19 and 11_23 (docs/generality.md).
+IMITATION_MIMO = {"bound_features": True}
 MIMO_LEVELS = "reachable"
 
 
