@@ -392,13 +392,15 @@ def loss_plot_path(out: Path) -> Path:
     return out.with_name(out.stem + ".loss.png")
 
 
-def _dagger_round(plant: PlantSpec, spec: FeatureSpec, hp: Hyperparameters, run: Run, rms: np.ndarray,
+def _dagger_round(plant: PlantSpec, spec: FeatureSpec, hp: Hyperparameters, runs: list[Run], rms: np.ndarray,
                   weight_scale: float):
-    """``fit``'s ``augment``: one DAgger round per call, each with its own seed."""
+    """``fit``'s ``augment``: one DAgger round per call, each with its own seed.  The rollouts' teacher
+    has the first data set's bounds, and their set points are drawn as the data's (the first set
+    that records its levels, else the default)."""
     from neuroctl.trainer.imitation.dagger import collect
 
-    bounds = teacher_bounds(run, plant)
-    levels = run.meta.get("levels", "diagonal")  # the rollouts' set points are drawn as the data's
+    bounds = teacher_bounds(runs[0], plant)
+    levels = next((r.meta["levels"] for r in runs if "levels" in r.meta), "diagonal")
     calls = iter(range(hp.dagger_rounds))
 
     def augment(policy):
@@ -461,7 +463,7 @@ def train_imitation(arch: str, plant_name: str, data: list[str], out: str, hp: H
     extra["samples_at_limits"] = int(np.count_nonzero(np.any(c_t != 0, axis=1)))
     augment = None
     if hp.dagger_rounds > 0:
-        augment = _dagger_round(plant, spec, hp, runs[0], rms, float(np.mean(w_t)))
+        augment = _dagger_round(plant, spec, hp, runs, rms, float(np.mean(w_t)))
     result = fit(policy, x_t, a_t, x_v, a_v, hp, device, w_t, w_v, desc=f"{arch} {plant.name}", c_t=c_t, c_v=c_v,
                  progress=progress, augment=augment)
     extra["dagger_windows"] = result["dagger_windows"]
