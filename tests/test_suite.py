@@ -53,7 +53,7 @@ def test_local_ray_gives_the_same_table_as_two_workers_and_runs_resume(tmp_path)
     assert all(r["training"]["dagger_windows"] > 0 for r in pool)          # the executors agree on DAgger too
     for r, job in zip(pool, pool_jobs):     # single-output plants: the recipe's window and dither
         manifest = json.loads((job.result_path.parent / r["model"]).with_suffix(".manifest.json").read_text())
-        assert manifest["features"]["window"] == default_window("lstmsnn", load_plant_spec(job.plant.path))
+        assert manifest["features"]["window"] == 2 * default_window("lstmsnn", load_plant_spec(job.plant.path))
         assert manifest["training"]["hyperparameters"]["dagger_dither"] == IMITATION_SISO["dagger_dither"] > 0
     # Resume: the finished results are reused, not recomputed.
     stamps = [j.result_path.stat().st_mtime_ns for j in pool_jobs]
