@@ -90,7 +90,7 @@ def test_reachable_levels_are_steady_outputs_inside_the_input_box_and_the_defaul
     from neuroctl.trainer import setpoints
 
     ill = load_plant_spec(str(Path(__file__).resolve().parents[1] / "suites/generality/mimo_ill_11_19.yaml"))
-    gain = setpoints.steady_gain(ill)
+    gain = Plant(ill).dc_gain(nominal=True)
     centre, half = 0.5 * (ill.u_min + ill.u_max), 0.5 * setpoints.MIMO_INPUT_FRACTION * (ill.u_max - ill.u_min)
 
     def share_inside(levels: str) -> float:

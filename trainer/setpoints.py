@@ -29,7 +29,7 @@ from collections.abc import Callable
 import numpy as np
 from neuroctl.runtime.plant_spec import PlantSpec
 from neuroctl.runtime.yamlconf import UserError
-from neuroctl.sim_bridge.plant import discrete_model
+from neuroctl.sim_bridge.plant import Plant, discrete_model
 
 PERIOD_RANGE = (10.0, 1000.0)       # sine periods, samples (thesis)
 PUBLISHED_LEVELS = {"paper_machine": (0.2, 3.0)}  # |level| in [lo, hi], either sign
@@ -93,21 +93,13 @@ def jump(n: int, rng: np.random.Generator, spec: PlantSpec, levels: str = "diago
     return out
 
 
-def steady_gain(spec: PlantSpec) -> np.ndarray | None:
-    """(n_y, n_u) steady-state gain of the discrete model; None for a plant with an integrator."""
-    a, b, c = discrete_model(spec)
-    try:
-        return c @ np.linalg.solve(np.eye(a.shape[0]) - a, b)
-    except np.linalg.LinAlgError:
-        return None
-
-
 def _reachable_levels(out: np.ndarray, bounds: np.ndarray, rng: np.random.Generator, spec: PlantSpec) -> None:
     """Replace about MIMO_REACHABLE_SHARE of the holds [bounds[i], bounds[i+1]) of ``out`` by a
     steady output K u inside the output range, u inside MIMO_INPUT_FRACTION of the input box; a
     hold none of whose MIMO_CANDIDATES inputs gives an output inside the range keeps its level."""
-    gain = steady_gain(spec)
-    if gain is None:
+    try:
+        gain = Plant(spec).dc_gain(nominal=True)
+    except np.linalg.LinAlgError:  # an integrating plant has no steady outputs to draw
         return
     u_lo, u_hi = np.asarray(spec.u_min, float), np.asarray(spec.u_max, float)
     mid, half = 0.5 * (u_lo + u_hi), 0.5 * MIMO_INPUT_FRACTION * (u_hi - u_lo)
