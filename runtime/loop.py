@@ -18,8 +18,10 @@ Timing modes (``timing.mode``):
 
 - ``periodic``: a tick every ``ts * time_scale`` wall seconds on the monotonic clock; between
   ticks the loop receives (measurements keep the latest, set points are checked).  At a tick the
-  latest measurement is used (sample and hold).  A tick woken more than a period late counts the
-  skipped ticks as ``deadline_misses`` and does not replay them (no bursts of catch-up inputs).
+  latest measurement is used (sample and hold), including one already waiting when the loop woke
+  late (up to 64 waiting samples are taken then, so a flood cannot hold the tick).  A tick woken
+  more than a period late counts the skipped ticks as ``deadline_misses`` and does not replay
+  them (no bursts of catch-up inputs).
   Jitter is the wake-up lateness against the tick's deadline (after skipping missed slots).
   ``u`` goes out with the tick number as seq, the wall clock as t; the core sees t = k * ts.
 - ``lockstep`` (deterministic software-in-the-loop): one step per new measurement; ``u`` answers
@@ -89,6 +91,7 @@ log = logging.getLogger("neuroctl.runtime.loop")
 STATUS_FORMAT = "neuroctl.status/1"
 JITTER_BINS_US = 10_000  # 1 us bins up to 10 ms (the last bin holds everything later): percentiles in O(1) memory
 MAX_WAIT_S = 0.05  # longest single wait in wall seconds, so stop() is honoured within ~50 ms
+LATE_TAKE_MAX = 64  # samples a late tick still takes from what is waiting: bounded, so a flood cannot hold the tick
 DEADLINE_SUMMARY_S = 60.0  # wall seconds between two log lines summing up deadline misses
 _log = logging.getLogger("neuroctl.runtime.loop")
 
@@ -304,12 +307,21 @@ class ControlLoop:
         clock, recv = time.monotonic, self.transport.recv
         while True:
             remaining = deadline - clock()
-            if remaining <= 0 or stopping():
+            if stopping():
                 return
+            if remaining <= 0:
+                break
             sample = recv(min(remaining, MAX_WAIT_S))
             self.notifier.ping()
             if sample is not None:
                 self._accept(sample, clock())
+        # What arrived before the tick is the tick's to use, even when the loop woke too late to
+        # wait for it (a loaded machine, a slow first open): take what is already waiting.
+        for _ in range(LATE_TAKE_MAX):
+            sample = recv(0.0)
+            if sample is None:
+                return
+            self._accept(sample, clock())
 
     def _accept(self, s: Sample, now: float) -> bool:
         """Take in one received sample; True when it was an accepted measurement or set point."""

@@ -73,6 +73,23 @@ def test_classic_transports_exchange_samples_in_8_byte_frames_only():
         ctrl.close(), plant.close(), sniff.shutdown()
 
 
+def test_a_poll_takes_a_frame_already_waiting_in_pieces_fd_or_classic():
+    """recv(0) is how a loop woken late takes the measurement that came before its tick."""
+    for fd in (True, False):
+        ch = channel()
+        ctrl = CanTransport("controller", 1, 1, interface="virtual", channel=ch, fd=fd)
+        plant = CanTransport("plant", 1, 1, interface="virtual", channel=ch, fd=fd)
+        ctrl.open(), plant.open()
+        try:
+            assert ctrl.recv(0.0) is None
+            plant.send("y", 0, 0.0, [2.5])
+            got = ctrl.recv(0.0)
+            assert got is not None and got.values.tolist() == [2.5], fd
+            assert ctrl.recv(0.0) is None
+        finally:
+            ctrl.close(), plant.close()
+
+
 def can_section(**keys) -> Section:
     return Section({"kind": "can", **keys}, "deploy.yaml")
 

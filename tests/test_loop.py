@@ -248,6 +248,33 @@ def test_a_stalled_wakeup_counts_missed_deadlines_without_a_burst(tmp_path: Path
     assert final["fallback_steps"] == {"stale": 20} and final["stale_periods"] == 1
 
 
+class OversleepingEnd(MemoryEnd):
+    """A first wait that the OS wakes only after the tick, empty-handed, while a measurement waits."""
+
+    oversleep_s = 0.02  # four periods of 5 ms
+
+    def recv(self, timeout_s: float) -> Sample | None:
+        if self.oversleep_s:
+            time.sleep(self.oversleep_s)
+            self.oversleep_s = 0.0
+            return None
+        return super().recv(timeout_s)
+
+
+def test_a_tick_woken_late_still_uses_the_measurement_that_came_before_it(tmp_path: Path,
+                                                                          incremental_model: Path):
+    cfg = load_deploy(rm.write_deploy(tmp_path, incremental_model,
+                                      timing={"mode": "periodic", "ts": 1.0, "time_scale": 0.005}))
+    ctrl, plant_end = OversleepingEnd("controller"), MemoryEnd("plant")
+    ctrl.peer, plant_end.peer = plant_end, ctrl
+    plant_end.send("setpoint", 0, 0.0, np.array([5.0]))
+    plant_end.send("y", 0, 0.0, np.array([0.0]))
+    final = build_loop(cfg, ctrl).run(max_steps=1)
+    u = wait_u(plant_end, timeout=0.5)
+    assert u.seq == 0 and u.values[0] != 0.0     # tick 0 answered, on the model
+    assert final["model_steps"] == 1 and final["deadline_misses"] >= 2
+
+
 class SlowOpenEnd(MemoryEnd):
     """A transport whose open takes a while, as a Zenoh session's or a CAN driver's does."""
 

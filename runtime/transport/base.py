@@ -68,7 +68,10 @@ class Transport(ABC):
 
     @abstractmethod
     def recv(self, timeout_s: float) -> Sample | None:
-        """The next accepted sample this role receives, or None after ``timeout_s``."""
+        """The next accepted sample this role receives, or None after ``timeout_s``.
+
+        ``recv(0)`` is a poll: it returns a sample that is already waiting, else None at once.
+        """
 
     @abstractmethod
     def send_status(self, status: dict) -> None:

@@ -57,6 +57,7 @@ VALUES_OFFSET = _HEAD.size         # 20
 MAC_OFFSET = VALUES_OFFSET + 8 * MAX_VALUES_KEYED  # 44
 CRC_OFFSET = 60
 SEQ_MODULUS = 2**32
+POLL_FRAMES_MAX = 64  # raw frames one receive still reads off the bus once its timeout has passed
 UINT32_MAX = 2**32 - 1
 
 SENDS = {"controller": ("u",), "plant": ("y",), "operator": ("setpoint",)}
@@ -352,7 +353,12 @@ class CanTransport(Transport):
                 return kind, sample
 
     def _next_raw(self, deadline: float) -> tuple[str, bytes] | None:
-        """The next frame on one of our IDs as (kind, data), through the fault tap if there is one."""
+        """The next frame on one of our IDs as (kind, data), through the fault tap if there is one.
+
+        Past the deadline (``recv(0)`` included) frames already on the bus are still read, up to
+        POLL_FRAMES_MAX of them, so a poll finds a frame that is waiting, even one sent as pieces.
+        """
+        polls = 0
         while True:
             if self.tap is not None:
                 self._ready.extend(self.tap.due())
@@ -360,7 +366,9 @@ class CanTransport(Transport):
                 return self._ready.pop(0)
             remaining = deadline - time.monotonic()
             if remaining <= 0:
-                return None
+                if polls == POLL_FRAMES_MAX:
+                    return None
+                polls, remaining = polls + 1, 0.0
             msg = self._bus.recv(timeout=remaining)
             if msg is None:
                 return None
