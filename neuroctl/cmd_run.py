@@ -9,6 +9,11 @@ from __future__ import annotations
 
 import argparse
 
+# After a stop signal, the longest the process may take to end (closing the transport, printing
+# the final status, interpreter shutdown): normally well under a second.  Shorter than the
+# TimeoutStopSec of docs/deploy.md's unit, so the journal gets the stacks before systemd's SIGKILL.
+STOP_GRACE_S = 5.0
+
 HELP = "run a deployed controller on the edge: model + manifest, set point / output / input over Zenoh or CAN"
 DESCRIPTION = """\
 Run one learned controller against a plant: read the measurement, run the model, write the input,
@@ -17,7 +22,9 @@ model's sha256 and signature, its ONNX graph against its manifest, the plant, th
 --check stops after that, and says what it could not check.  A model runs only with a passing
 certificate for its plant beside it (NAME.certificate.json, from 'neuroctl certify';
 docs/certify.md), unless the deploy file says certify.required: false, which is logged at every
-start.  Ctrl-C or SIGTERM stop it cleanly; the final status record is printed as JSON.
+start.  Ctrl-C or SIGTERM stop it cleanly; the final status record is printed as JSON.  A stop
+that has not ended the process within 5 s (a library hung in its close) writes every thread's
+stack to stderr and exits with status 1.
 
 example deploy file (docs/deploy.md explains every key; examples/deploy_siso_*.yaml):
 
@@ -80,6 +87,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
+    import faulthandler
     import json
     import signal
     import sys
@@ -130,6 +138,10 @@ def main(args: argparse.Namespace) -> int:
 
     def on_signal(signum, _frame) -> None:
         print(f"neuroctl run: {signal.Signals(signum).name}, stopping", file=sys.stderr, flush=True)
+        # A stop must end the process even when a native library hangs in it (a transport's close,
+        # interpreter shutdown), or an orphaned runtime keeps its port and its plant.  faulthandler's
+        # own thread needs no GIL: past the grace it writes where each thread is and exits (1: a bug).
+        faulthandler.dump_traceback_later(STOP_GRACE_S, exit=True)
         stop.set()
 
     for sig in (signal.SIGINT, signal.SIGTERM):

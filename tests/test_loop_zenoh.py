@@ -192,3 +192,44 @@ def test_periodic_over_zenoh_ticks_and_answers_an_asynchronous_plant(tmp_path: P
     us = [u for _, u in received]
     assert np.all(np.abs(np.diff(np.r_[0.0, us])) <= 1.0 + 1e-12)  # rate limit over the wire
     assert final["rejected"]["transport"] == {}
+
+
+# 'neuroctl run' whose transport close never returns, as a native library's might; 1 s of grace.
+HANGING_STOP = """
+import sys, time
+from neuroctl import cmd_run
+from neuroctl.cli import main
+from neuroctl.runtime.transport.zenoh_transport import ZenohTransport
+
+cmd_run.STOP_GRACE_S = 1.0
+ZenohTransport.close = lambda self: time.sleep(3600)
+sys.exit(main(["run", "--config", sys.argv[1]]))
+"""
+
+
+def test_a_stop_that_hangs_still_ends_the_process_and_says_where(tmp_path: Path, model: Path):
+    section, _ = zenoh_section(free_endpoint())
+    deploy = rm.write_deploy(tmp_path, model, transport=section, timing={"mode": "lockstep", "ts": 1.0})
+    proc = subprocess.Popen([sys.executable, "-c", HANGING_STOP, str(deploy)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(proc.stderr), daemon=True)
+    reader.start()
+    try:
+        deadline = time.monotonic() + 60
+        while not any("running" in line for line in lines):  # the signal handler is in place
+            assert proc.poll() is None and time.monotonic() < deadline, "".join(lines)
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGTERM)
+        t0 = time.monotonic()
+        assert proc.wait(timeout=30) == 1
+        took = time.monotonic() - t0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    reader.join(5)
+    err = "".join(lines)
+    assert 1.0 <= took < 20.0, err
+    assert "SIGTERM, stopping" in err and "Timeout (0:00:01)!" in err and "most recent call first" in err, err
+    dump = err.split("Timeout (0:00:01)!")[1]
+    assert "in <lambda>" in dump and "loop.py" in dump, err  # the stack names the hung close and its caller

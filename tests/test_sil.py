@@ -98,7 +98,11 @@ def test_a_killed_sil_leaves_no_runtime_behind(tmp_path):
     proc = start_long_sil(tmp_path)
     proc.kill()  # no cleanup code runs in sil: the runtime must go by itself (parent-death signal)
     proc.communicate(timeout=30)
-    until(lambda: processes_mentioning(str(tmp_path)) == [], 20, "the orphaned runtime to exit")
+    try:
+        until(lambda: processes_mentioning(str(tmp_path)) == [], 20, "the orphaned runtime to exit")
+    except AssertionError as exc:  # a runtime that hangs in its stop writes its threads' stacks here
+        errs = {p.name: p.read_text()[-3000:] for p in tmp_path.rglob("runtime_*.err")}
+        raise AssertionError(f"{exc}; the runtime's stderr: {errs}") from None
 
 
 def test_a_model_for_another_plant_is_one_line_error():
