@@ -87,10 +87,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    import faulthandler
     import json
-    import signal
-    import sys
     import threading
 
     from neuroctl.runtime.deploy import load_deploy, make_transport
@@ -135,8 +132,36 @@ def main(args: argparse.Namespace) -> int:
     printer = (lambda rec: print(json.dumps(rec), flush=True)) if args.print_status else None
     loop = build_loop(cfg, transport, on_status=printer)
     stop = threading.Event()
+    _stop_on_signals(stop)
+    final = loop.run(max_steps=args.max_steps, stop=stop)
+    if printer is None:  # with --print-status the final record was just printed as published
+        print(json.dumps(final), flush=True)
+    return 0
 
-    def on_signal(signum, _frame) -> None:
+
+STOP_SIGNALS = ("SIGINT", "SIGTERM")
+
+
+def _stop_on_signals(stop) -> None:
+    """Ctrl-C and SIGTERM set ``stop``; the loop's thread never runs a signal handler.
+
+    CPython 3.11's ``queue.SimpleQueue.get(timeout)``, which the Zenoh transport waits in, never
+    returns when a signal handler interrupts it and outlasts the timeout: it then waits with a
+    negative timeout, forever (a 0.1 s handler during ``get(timeout=0.05)`` hangs; queue.Queue
+    returns).  With a silent plant nothing ever wakes it, and SIGTERM is printed, the stop set,
+    and the runtime runs on: an orphaned SIL runtime did, for 1 h 40 min.  So this thread blocks
+    both signals (threads it starts inherit that) and one thread of their own takes them with
+    sigwait.  The handler stays installed for a thread started before, which may still be
+    handed one: it then runs at the loop's next bytecode, between two waits, not inside one.
+    """
+    import faulthandler
+    import signal
+    import sys
+    import threading
+
+    signals = {getattr(signal, name) for name in STOP_SIGNALS}
+
+    def stopping(signum: int) -> None:
         print(f"neuroctl run: {signal.Signals(signum).name}, stopping", file=sys.stderr, flush=True)
         # A stop must end the process even when a native library hangs in it (a transport's close,
         # interpreter shutdown), or an orphaned runtime keeps its port and its plant.  faulthandler's
@@ -144,12 +169,15 @@ def main(args: argparse.Namespace) -> int:
         faulthandler.dump_traceback_later(STOP_GRACE_S, exit=True)
         stop.set()
 
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, on_signal)
-    final = loop.run(max_steps=args.max_steps, stop=stop)
-    if printer is None:  # with --print-status the final record was just printed as published
-        print(json.dumps(final), flush=True)
-    return 0
+    for sig in signals:
+        signal.signal(sig, lambda signum, _frame: stopping(signum))
+    signal.pthread_sigmask(signal.SIG_BLOCK, signals)
+
+    def take() -> None:
+        while True:
+            stopping(signal.sigwait(signals))
+
+    threading.Thread(target=take, name="neuroctl-signals", daemon=True).start()
 
 
 def _trust_line(cfg) -> str:

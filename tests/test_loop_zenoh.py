@@ -233,3 +233,55 @@ def test_a_stop_that_hangs_still_ends_the_process_and_says_where(tmp_path: Path,
     assert "SIGTERM, stopping" in err and "Timeout (0:00:01)!" in err and "most recent call first" in err, err
     dump = err.split("Timeout (0:00:01)!")[1]
     assert "in <lambda>" in dump and "loop.py" in dump, err  # the stack names the hung close and its caller
+
+
+# 'neuroctl run' on a loaded machine: writing the stop message takes longer than a receive wait.
+SLOW_STDERR = """
+import sys, time
+from neuroctl.cli import main
+
+
+class Slow:
+    def __init__(self, f):
+        self.f = f
+
+    def write(self, s):
+        time.sleep(0.2)
+        return self.f.write(s)
+
+    def __getattr__(self, name):
+        return getattr(self.f, name)
+
+
+sys.stderr = Slow(sys.stderr)
+sys.exit(main(["run", "--config", sys.argv[1]]))
+"""
+
+
+def test_sigterm_stops_a_runtime_whose_plant_is_silent_even_when_the_stop_is_slow(tmp_path: Path, model: Path):
+    """CPython 3.11's SimpleQueue.get(timeout) never returns when a signal handler interrupts it
+    and outlasts the timeout; the loop waits in one with no plant talking, so the handler must not
+    run inside it (cmd_run._stop_on_signals).  Before, this runtime printed 'stopping' and ran on."""
+    section, _ = zenoh_section(free_endpoint())
+    deploy = rm.write_deploy(tmp_path, model, transport=section, timing={"mode": "lockstep", "ts": 1.0})
+    proc = subprocess.Popen([sys.executable, "-c", SLOW_STDERR, str(deploy)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(proc.stderr), daemon=True)
+    reader.start()
+    try:
+        deadline = time.monotonic() + 60
+        while not any("running" in line for line in lines):
+            assert proc.poll() is None and time.monotonic() < deadline, "".join(lines)
+            time.sleep(0.05)
+        time.sleep(0.5)  # deep in its receive waits
+        proc.send_signal(signal.SIGTERM)
+        code = proc.wait(timeout=30)
+        out = proc.stdout.read()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    reader.join(5)
+    err = "".join(lines)
+    assert code == 0 and "SIGTERM, stopping" in err and "Timeout" not in err, err
+    assert json.loads(out.strip().splitlines()[-1])["steps"] == 0
