@@ -207,29 +207,37 @@ sys.exit(main(["run", "--config", sys.argv[1]]))
 """
 
 
-def test_a_stop_that_hangs_still_ends_the_process_and_says_where(tmp_path: Path, model: Path):
+def sigterm_a_running_script(script: str, tmp_path: Path, model: Path, settle_s: float = 0.0):
+    """Run ``script`` (a 'neuroctl run' over Zenoh, no plant) until its loop runs, SIGTERM it, and
+    return (exit status, seconds it took after the signal, stdout, stderr)."""
     section, _ = zenoh_section(free_endpoint())
     deploy = rm.write_deploy(tmp_path, model, transport=section, timing={"mode": "lockstep", "ts": 1.0})
-    proc = subprocess.Popen([sys.executable, "-c", HANGING_STOP, str(deploy)], stdout=subprocess.PIPE,
+    proc = subprocess.Popen([sys.executable, "-c", script, str(deploy)], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, cwd=ROOT)
     lines: list[str] = []
     reader = threading.Thread(target=lambda: lines.extend(proc.stderr), daemon=True)
     reader.start()
     try:
         deadline = time.monotonic() + 60
-        while not any("running" in line for line in lines):  # the signal handler is in place
+        while not any("running" in line for line in lines):  # the signal handling is in place
             assert proc.poll() is None and time.monotonic() < deadline, "".join(lines)
             time.sleep(0.05)
+        time.sleep(settle_s)
         proc.send_signal(signal.SIGTERM)
         t0 = time.monotonic()
-        assert proc.wait(timeout=30) == 1
+        code = proc.wait(timeout=30)
         took = time.monotonic() - t0
+        out = proc.stdout.read()
     finally:
         if proc.poll() is None:
             proc.kill()
     reader.join(5)
-    err = "".join(lines)
-    assert 1.0 <= took < 20.0, err
+    return code, took, out, "".join(lines)
+
+
+def test_a_stop_that_hangs_still_ends_the_process_and_says_where(tmp_path: Path, model: Path):
+    code, took, _, err = sigterm_a_running_script(HANGING_STOP, tmp_path, model)
+    assert code == 1 and 1.0 <= took < 20.0, err
     assert "SIGTERM, stopping" in err and "Timeout (0:00:01)!" in err and "most recent call first" in err, err
     dump = err.split("Timeout (0:00:01)!")[1]
     assert "in <lambda>" in dump and "loop.py" in dump, err  # the stack names the hung close and its caller
@@ -262,26 +270,6 @@ def test_sigterm_stops_a_runtime_whose_plant_is_silent_even_when_the_stop_is_slo
     """CPython 3.11's SimpleQueue.get(timeout) never returns when a signal handler interrupts it
     and outlasts the timeout; the loop waits in one with no plant talking, so the handler must not
     run inside it (cmd_run._stop_on_signals).  Before, this runtime printed 'stopping' and ran on."""
-    section, _ = zenoh_section(free_endpoint())
-    deploy = rm.write_deploy(tmp_path, model, transport=section, timing={"mode": "lockstep", "ts": 1.0})
-    proc = subprocess.Popen([sys.executable, "-c", SLOW_STDERR, str(deploy)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, cwd=ROOT)
-    lines: list[str] = []
-    reader = threading.Thread(target=lambda: lines.extend(proc.stderr), daemon=True)
-    reader.start()
-    try:
-        deadline = time.monotonic() + 60
-        while not any("running" in line for line in lines):
-            assert proc.poll() is None and time.monotonic() < deadline, "".join(lines)
-            time.sleep(0.05)
-        time.sleep(0.5)  # deep in its receive waits
-        proc.send_signal(signal.SIGTERM)
-        code = proc.wait(timeout=30)
-        out = proc.stdout.read()
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    reader.join(5)
-    err = "".join(lines)
+    code, _, out, err = sigterm_a_running_script(SLOW_STDERR, tmp_path, model, settle_s=0.5)
     assert code == 0 and "SIGTERM, stopping" in err and "Timeout" not in err, err
     assert json.loads(out.strip().splitlines()[-1])["steps"] == 0
