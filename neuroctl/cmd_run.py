@@ -13,6 +13,7 @@ import argparse
 # the final status, interpreter shutdown): normally well under a second.  Shorter than the
 # TimeoutStopSec of docs/deploy.md's unit, so the journal gets the stacks before systemd's SIGKILL.
 STOP_GRACE_S = 5.0
+STOP_SIGNALS = ("SIGINT", "SIGTERM")
 
 HELP = "run a deployed controller on the edge: model + manifest, set point / output / input over Zenoh or CAN"
 DESCRIPTION = """\
@@ -137,9 +138,6 @@ def main(args: argparse.Namespace) -> int:
     if printer is None:  # with --print-status the final record was just printed as published
         print(json.dumps(final), flush=True)
     return 0
-
-
-STOP_SIGNALS = ("SIGINT", "SIGTERM")
 
 
 def _stop_on_signals(stop) -> None:
