@@ -49,13 +49,13 @@ def router_config(listen: list[str], config_file: str | None):
 
 
 def main(args: argparse.Namespace) -> int:
-    import signal
     import sys
     import threading
     from pathlib import Path
 
     from neuroctl.runtime.transport.config import _ENDPOINT
     from neuroctl.runtime.yamlconf import UserError
+    from neuroctl.stopping import stop_on_signals
 
     listen = args.listen or [DEFAULT_LISTEN]
     for ep in listen:
@@ -73,8 +73,7 @@ def main(args: argparse.Namespace) -> int:
         print(f"neuroctl router: configuration OK (listen {listen}, config {args.config or 'none'})", file=sys.stderr)
         return 0
     stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+    stop_on_signals(stop, "neuroctl router")
     try:
         session = zenoh.open(cfg)
     except zenoh.ZError as exc:

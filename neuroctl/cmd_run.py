@@ -9,12 +9,6 @@ from __future__ import annotations
 
 import argparse
 
-# After a stop signal, the longest the process may take to end (closing the transport, printing
-# the final status, interpreter shutdown): normally well under a second.  Shorter than the
-# TimeoutStopSec of docs/deploy.md's unit, so the journal gets the stacks before systemd's SIGKILL.
-STOP_GRACE_S = 5.0
-STOP_SIGNALS = ("SIGINT", "SIGTERM")
-
 HELP = "run a deployed controller on the edge: model + manifest, set point / output / input over Zenoh or CAN"
 DESCRIPTION = """\
 Run one learned controller against a plant: read the measurement, run the model, write the input,
@@ -129,53 +123,16 @@ def main(args: argparse.Namespace) -> int:
         return 0
 
     from neuroctl.runtime.loop import build_loop
+    from neuroctl.stopping import stop_on_signals
 
     printer = (lambda rec: print(json.dumps(rec), flush=True)) if args.print_status else None
     loop = build_loop(cfg, transport, on_status=printer)
     stop = threading.Event()
-    _stop_on_signals(stop)
+    stop_on_signals(stop, "neuroctl run")
     final = loop.run(max_steps=args.max_steps, stop=stop)
     if printer is None:  # with --print-status the final record was just printed as published
         print(json.dumps(final), flush=True)
     return 0
-
-
-def _stop_on_signals(stop) -> None:
-    """Ctrl-C and SIGTERM set ``stop``; the loop's thread never runs a signal handler.
-
-    CPython 3.11's ``queue.SimpleQueue.get(timeout)``, which the Zenoh transport waits in, never
-    returns when a signal handler interrupts it and outlasts the timeout: it then waits with a
-    negative timeout, forever (a 0.1 s handler during ``get(timeout=0.05)`` hangs; queue.Queue
-    returns).  With a silent plant nothing ever wakes it, and SIGTERM is printed, the stop set,
-    and the runtime runs on: an orphaned SIL runtime did, for 1 h 40 min.  So this thread blocks
-    both signals (threads it starts inherit that) and one thread of their own takes them with
-    sigwait.  The handler stays installed for a thread started before, which may still be
-    handed one: it then runs at the loop's next bytecode, between two waits, not inside one.
-    """
-    import faulthandler
-    import signal
-    import sys
-    import threading
-
-    signals = {getattr(signal, name) for name in STOP_SIGNALS}
-
-    def stopping(signum: int) -> None:
-        print(f"neuroctl run: {signal.Signals(signum).name}, stopping", file=sys.stderr, flush=True)
-        # A stop must end the process even when a native library hangs in it (a transport's close,
-        # interpreter shutdown), or an orphaned runtime keeps its port and its plant.  faulthandler's
-        # own thread needs no GIL: past the grace it writes where each thread is and exits (1: a bug).
-        faulthandler.dump_traceback_later(STOP_GRACE_S, exit=True)
-        stop.set()
-
-    for sig in signals:
-        signal.signal(sig, lambda signum, _frame: stopping(signum))
-    signal.pthread_sigmask(signal.SIG_BLOCK, signals)
-
-    def take() -> None:
-        while True:
-            stopping(signal.sigwait(signals))
-
-    threading.Thread(target=take, name="neuroctl-signals", daemon=True).start()
 
 
 def _trust_line(cfg) -> str:

@@ -96,12 +96,13 @@ def parse_u_limits(text: str, spec):
 
 def main(args: argparse.Namespace) -> int:
     import json
-    import signal
+    import sys
     import threading
 
     from neuroctl.plant_args import plant_options
     from neuroctl.runtime.yamlconf import UserError
     from neuroctl.sim_bridge.bridge import BridgeError, PlantBridge, save_record
+    from neuroctl.stopping import stop_on_signals
     from neuroctl.transport_args import make_transport
 
     if args.steps is not None and args.steps < 1:
@@ -121,13 +122,15 @@ def main(args: argparse.Namespace) -> int:
     stop = threading.Event()
     if args.realtime:
         # Ctrl-C / SIGTERM end a realtime run cleanly, so its record is still written.
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, lambda *_: stop.set())
+        stop_on_signals(stop, "neuroctl sim")
     transport.open()
     try:
         bridge = PlantBridge(plant, transport, first_reply_s=args.wait, u_limits=u_limits, faults=injector,
                              stall_pace_s=spec.ts * args.time_scale)
         if args.realtime:
+            print(f"neuroctl sim: {spec.name} running in real time, one sample every {spec.ts * args.time_scale:g} s; "
+                  "Ctrl-C or SIGTERM stops it" + (f" and writes {args.record}" if args.record else ""),
+                  file=sys.stderr, flush=True)
             run = bridge.run_realtime(args.steps, y0, time_scale=args.time_scale, stop=stop.is_set)
         else:
             run = bridge.run_lockstep(args.steps or 1000, y0)

@@ -197,29 +197,34 @@ def test_periodic_over_zenoh_ticks_and_answers_an_asynchronous_plant(tmp_path: P
 # 'neuroctl run' whose transport close never returns, as a native library's might; 1 s of grace.
 HANGING_STOP = """
 import sys, time
-from neuroctl import cmd_run
+from neuroctl import stopping
 from neuroctl.cli import main
 from neuroctl.runtime.transport.zenoh_transport import ZenohTransport
 
-cmd_run.STOP_GRACE_S = 1.0
+stopping.STOP_GRACE_S = 1.0
 ZenohTransport.close = lambda self: time.sleep(3600)
-sys.exit(main(["run", "--config", sys.argv[1]]))
+sys.exit(main(sys.argv[1:]))
 """
 
 
-def sigterm_a_running_script(script: str, tmp_path: Path, model: Path, settle_s: float = 0.0):
-    """Run ``script`` (a 'neuroctl run' over Zenoh, no plant) until its loop runs, SIGTERM it, and
-    return (exit status, seconds it took after the signal, stdout, stderr)."""
+def run_without_plant(tmp_path: Path, model: Path) -> list[str]:
+    """The arguments of a 'neuroctl run' over Zenoh that no plant talks to."""
     section, _ = zenoh_section(free_endpoint())
-    deploy = rm.write_deploy(tmp_path, model, transport=section, timing={"mode": "lockstep", "ts": 1.0})
-    proc = subprocess.Popen([sys.executable, "-c", script, str(deploy)], stdout=subprocess.PIPE,
+    return ["run", "--config", str(rm.write_deploy(tmp_path, model, transport=section,
+                                                   timing={"mode": "lockstep", "ts": 1.0}))]
+
+
+def sigterm_a_running_script(script: str, argv: list[str], settle_s: float = 0.0, ready: str = "running"):
+    """Run ``script`` with ``argv`` until it says ``ready`` on stderr, SIGTERM it, and return
+    (exit status, seconds it took after the signal, stdout, stderr)."""
+    proc = subprocess.Popen([sys.executable, "-c", script, *argv], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, cwd=ROOT)
     lines: list[str] = []
     reader = threading.Thread(target=lambda: lines.extend(proc.stderr), daemon=True)
     reader.start()
     try:
         deadline = time.monotonic() + 60
-        while not any("running" in line for line in lines):  # the signal handling is in place
+        while not any(ready in line for line in lines):  # the signal handling is in place
             assert proc.poll() is None and time.monotonic() < deadline, "".join(lines)
             time.sleep(0.05)
         time.sleep(settle_s)
@@ -236,7 +241,7 @@ def sigterm_a_running_script(script: str, tmp_path: Path, model: Path, settle_s:
 
 
 def test_a_stop_that_hangs_still_ends_the_process_and_says_where(tmp_path: Path, model: Path):
-    code, took, _, err = sigterm_a_running_script(HANGING_STOP, tmp_path, model)
+    code, took, _, err = sigterm_a_running_script(HANGING_STOP, run_without_plant(tmp_path, model))
     assert code == 1 and 1.0 <= took < 20.0, err
     assert "SIGTERM, stopping" in err and "Timeout (0:00:01)!" in err and "most recent call first" in err, err
     dump = err.split("Timeout (0:00:01)!")[1]
@@ -262,14 +267,28 @@ class Slow:
 
 
 sys.stderr = Slow(sys.stderr)
-sys.exit(main(["run", "--config", sys.argv[1]]))
+sys.exit(main(sys.argv[1:]))
 """
 
 
 def test_sigterm_stops_a_runtime_whose_plant_is_silent_even_when_the_stop_is_slow(tmp_path: Path, model: Path):
     """CPython 3.11's SimpleQueue.get(timeout) never returns when a signal handler interrupts it
     and outlasts the timeout; the loop waits in one with no plant talking, so the handler must not
-    run inside it (cmd_run._stop_on_signals).  Before, this runtime printed 'stopping' and ran on."""
-    code, _, out, err = sigterm_a_running_script(SLOW_STDERR, tmp_path, model, settle_s=0.5)
+    run inside it (neuroctl.stopping.stop_on_signals).  Before, this runtime printed 'stopping' and ran on."""
+    code, _, out, err = sigterm_a_running_script(SLOW_STDERR, run_without_plant(tmp_path, model), settle_s=0.5)
     assert code == 0 and "SIGTERM, stopping" in err and "Timeout" not in err, err
     assert json.loads(out.strip().splitlines()[-1])["steps"] == 0
+
+
+def test_sigterm_stops_a_realtime_sim_whose_controller_is_silent_and_writes_its_record(tmp_path: Path):
+    """The plant side waits in the same SimpleQueue.get as the runtime: 'neuroctl sim --realtime'
+    takes its stop the same way (neuroctl.stopping), and still writes the record of its run."""
+    record = tmp_path / "run.npz"
+    argv = ["sim", "--plant", "siso", "--transport", "zenoh", "--listen", free_endpoint(),
+            "--prefix", f"neuroctl-test/sim{uuid.uuid4().hex[:8]}", "--realtime", "--time-scale", "0.02",
+            "--record", str(record)]
+    code, _, out, err = sigterm_a_running_script(SLOW_STDERR, argv, settle_s=0.5, ready="running in real time")
+    assert code == 0 and "neuroctl sim: SIGTERM, stopping" in err and "Timeout" not in err, err
+    summary = json.loads(out.strip().splitlines()[-1])
+    with np.load(record) as f:
+        assert summary["steps"] == len(f["y"]) > 0
