@@ -74,6 +74,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="lstmsnn: let the model see where the input lies against its bounds (for a 2x2 plant of "
                         "one's own, docs/own-plant.md): on an ill-conditioned plant the MPC's move in the weak "
                         "direction depends on whether the other input rests on a bound")
+    p.add_argument("--refine-steps", type=int, default=None, metavar="N",
+                   help="lstmsnn: after imitation, N gradient steps that bring the model's closed loop onto the MPC "
+                        "teacher's, the model driving a differentiable copy of the plant from the teacher's states "
+                        "(default 0; trainer/imitation/refine.py): a move's error then counts by where it takes the "
+                        "loop, not by its size; the best of the imitated and refined weights on validation is kept")
     p.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"),
                    help="auto: CUDA if available, else CPU (default)")
     p.add_argument("--stateful", action="store_true",
@@ -87,7 +92,8 @@ def command_line(args: argparse.Namespace) -> str:
     for flag, value in (("--epochs", args.epochs), ("--window", args.window), ("--window-scale", args.window_scale),
                         ("--batch-size", args.batch_size), ("--lr", args.lr),
                         ("--setpoint-history-erase", args.setpoint_history_erase),
-                        ("--dagger-rounds", args.dagger_rounds), ("--dagger-dither", args.dagger_dither)):
+                        ("--dagger-rounds", args.dagger_rounds), ("--dagger-dither", args.dagger_dither),
+                        ("--refine-steps", args.refine_steps)):
         if value is not None:
             parts += [flag, str(value)]
     if args.bound_features:
@@ -105,8 +111,9 @@ def main(args: argparse.Namespace) -> int:
                         ("--batch-size", args.batch_size)):
         if value is not None and value < 1:
             raise UserError(f"{flag} must be >= 1, got {value}")
-    if args.dagger_rounds is not None and args.dagger_rounds < 0:
-        raise UserError(f"--dagger-rounds must be >= 0, got {args.dagger_rounds}")
+    for flag, value in (("--dagger-rounds", args.dagger_rounds), ("--refine-steps", args.refine_steps)):
+        if value is not None and value < 0:
+            raise UserError(f"{flag} must be >= 0, got {value}")
     if args.dagger_dither is not None and not 0.0 <= args.dagger_dither <= 1.0:
         raise UserError(f"--dagger-dither must be a fraction of the rate limit in [0, 1], got {args.dagger_dither}")
     if args.dagger_dither and not args.dagger_rounds:
@@ -125,7 +132,8 @@ def main(args: argparse.Namespace) -> int:
     hp = Hyperparameters.for_arch(args.arch, seed=args.seed, window=args.window, epochs=args.epochs,
                                   batch_size=args.batch_size, lr=args.lr, setpoint_history_erase=erase,
                                   dagger_rounds=args.dagger_rounds, window_scale=args.window_scale,
-                                  dagger_dither=args.dagger_dither, bound_features=args.bound_features or None)
+                                  dagger_dither=args.dagger_dither, bound_features=args.bound_features or None,
+                                  refine_steps=args.refine_steps)
     if hp.dagger_rounds >= hp.epochs:
         raise UserError(f"--dagger-rounds {hp.dagger_rounds} needs more epochs than rounds (epochs: {hp.epochs}): "
                         "each round is followed by training on what it added")
@@ -134,6 +142,11 @@ def main(args: argparse.Namespace) -> int:
     rmse = ", ".join(f"{v:.4g}" for v in res["validation_rmse_action_units"])
     say(args, f"wrote {args.out} and {res['manifest']} in {res['duration_s']:.1f} s "
           f"(best epoch {res['best_epoch']} of {res['epochs_run']}, validation RMSE {rmse})")
+    if "refinement" in res:
+        r = res["refinement"]
+        say(args, f"closed-loop refinement: deviation from the teacher's closed loop on validation runs "
+                  f"{r['validation_deviation_imitated']:.4g} imitated, {r['validation_deviation_kept']:.4g} kept "
+                  f"(step {r['best_step']} of {hp.refine_steps})")
     if "stateful_manifest" in res:
         say(args, f"wrote the stateful export {res['stateful_manifest']}")
     return 0

@@ -81,9 +81,13 @@ def looser_problems(inner: Limits, outer: Limits) -> list[tuple[str, list, str]]
         out.append(("du_max", inner.du_max.tolist(), f"<= {outer.du_max.tolist()}"))
     return out
 
-def limit(command: np.ndarray, u_prev: np.ndarray, u_min, u_max, du_max) -> np.ndarray:
-    """The limit rule on arrays (any leading batch dimensions): rate limit, then the bounds."""
-    return np.clip(np.clip(command, u_prev - du_max, u_prev + du_max), u_min, u_max)
+def limit(command: np.ndarray, u_prev: np.ndarray, u_min, u_max, du_max, clip=np.clip) -> np.ndarray:
+    """The limit rule on arrays (any leading batch dimensions): rate limit, then the bounds.
+
+    ``clip``: ``np.clip``, or another array library's equivalent with the same (a, lo, hi)
+    arguments, such as ``torch.clamp`` for the trainer's differentiable rollouts
+    (``trainer.imitation.refine``), so that they too run under this one rule."""
+    return clip(clip(command, u_prev - du_max, u_prev + du_max), u_min, u_max)
 
 
 def limit_floats(command: list[float], u_prev: list[float], u_min: list[float], u_max: list[float],

@@ -176,3 +176,8 @@ class Plant:
         u = np.minimum(np.maximum(u, self.u_min), self.u_max)
         self.x = self.x @ self._At + u @ self._Bgt
         return self.output()
+
+    def step_matrices(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(At, Bgt, Ct)`` of ``step`` and ``output``: x[k+1] = x[k] @ At + sat(u[k]) @ Bgt, y = x @ Ct
+        (+ noise), for a copy of the plant in another array library (``trainer.imitation.refine``)."""
+        return self._At.copy(), self._Bgt.copy(), self._Ct.copy()

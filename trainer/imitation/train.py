@@ -89,6 +89,11 @@ class Hyperparameters:
     # docstring, point 6).  Shift-invariant features cannot, and on ill-conditioned 2x2 plants the
     # teacher's move in the weak direction depends on whether the other input rests on a bound.
     bound_features: bool = False
+    # Closed-loop refinement after imitation (trainer.imitation.refine): gradient steps that bring
+    # the student's closed loop onto the teacher's, on a differentiable copy of the plant; 0: none.
+    refine_steps: int = 0
+    refine_lr: float = 3e-4
+    refine_anchor: float = 1.0     # weight of the imitation loss beside the closed-loop deviation
 
     @classmethod
     def for_arch(cls, arch: str, **overrides) -> Hyperparameters:
@@ -413,6 +418,28 @@ def _dagger_round(plant: PlantSpec, spec: FeatureSpec, hp: Hyperparameters, runs
     return augment
 
 
+def _refine(policy, plant: PlantSpec, spec: FeatureSpec, hp: Hyperparameters, runs: list[Run], train_set) -> dict:
+    """Closed-loop refinement (``trainer.imitation.refine``), anchored by ``fit``'s loss on the training set."""
+    from neuroctl.trainer.imitation import refine
+    from neuroctl.trainer.imitation.dagger import rollout_length
+
+    x_t, a_t, w_t, c_t = train_set
+    xt = torch.as_tensor(x_t, dtype=torch.float32)
+    tt = policy.normalised_action(torch.as_tensor(a_t, dtype=torch.float32))
+    wt = torch.as_tensor(w_t / np.mean(w_t), dtype=torch.float32)
+    ct = torch.as_tensor(c_t, dtype=torch.float32) if np.any(c_t) else None
+
+    def imitation_loss(rng: np.random.Generator) -> torch.Tensor:
+        idx = torch.as_tensor(rng.integers(0, len(xt), hp.batch_size))
+        err = censored_error(policy.forward_normalised(xt[idx]), tt[idx], None if ct is None else ct[idx])
+        return torch.mean(wt[idx, None] * err ** 2)
+
+    levels = next((r.meta["levels"] for r in runs if "levels" in r.meta), "diagonal")
+    return refine.refine(policy, refine.ClosedLoop(plant, spec), refine.teacher_settings(runs[0].meta.get("mpc", {})),
+                         hp.refine_steps, hp.refine_lr, hp.refine_anchor, imitation_loss, hp.seed, levels,
+                         rollout_length(plant))
+
+
 def train_imitation(arch: str, plant_name: str, data: list[str], out: str, hp: Hyperparameters,
                     device_name: str = "auto", command: str = "", stateful: bool = False,
                     progress: bool = True) -> dict:
@@ -440,8 +467,9 @@ def train_imitation(arch: str, plant_name: str, data: list[str], out: str, hp: H
     if stateful and arch not in STATEFUL_ARCHS:
         raise UserError(f"--stateful needs an architecture whose LSTM rows do not change once read "
                         f"({', '.join(STATEFUL_ARCHS)}); {arch!r} reruns its window every sample")
-    if hp.bound_features and arch != "lstmsnn":
-        raise UserError(f"--bound-features is an option of --arch lstmsnn, not of {arch!r}")
+    for flag, on in (("--bound-features", hp.bound_features), ("--refine-steps", hp.refine_steps > 0)):
+        if on and arch != "lstmsnn":
+            raise UserError(f"{flag} is an option of --arch lstmsnn, not of {arch!r}")
     if arch in ("lstmsnn", "lstmsnn_inc") and window < 2:
         raise UserError("--window must be >= 2 for lstmsnn (its features are differences along the window)")
     spec = FeatureSpec(signals=mod.SIGNALS, window=window, n_u=plant.n_u, n_y=plant.n_y, ts=plant.ts)
@@ -468,6 +496,8 @@ def train_imitation(arch: str, plant_name: str, data: list[str], out: str, hp: H
                  progress=progress, augment=augment)
     extra["dagger_windows"] = result["dagger_windows"]
     policy.to("cpu")
+    if hp.refine_steps > 0:
+        extra["refinement"] = _refine(policy, plant, spec, hp, runs, (x_t, a_t, w_t, c_t))
 
     with torch.no_grad():
         pred = policy(torch.as_tensor(x_v, dtype=torch.float32)).numpy()
