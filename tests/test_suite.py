@@ -8,7 +8,18 @@ from neuroctl.runtime.plant_spec import load_plant_spec
 from neuroctl.runtime.yamlconf import UserError
 from neuroctl.sim_bridge.families import generate, write_plants
 from neuroctl.trainer.imitation.train import default_window
-from neuroctl.trainer.suite import IMITATION_SISO, Budget, load_suite, markdown, plan, run_job, run_suite
+from neuroctl.trainer.suite import (
+    IMITATION_EPOCHS,
+    IMITATION_MIMO,
+    IMITATION_SISO,
+    Budget,
+    load_suite,
+    markdown,
+    plan,
+    refine_steps,
+    run_job,
+    run_suite,
+)
 
 TINY = Budget(samples=1500, epochs=2, eval_steps=200)   # 2 epochs: one DAgger round between them
 
@@ -64,7 +75,8 @@ def test_local_ray_gives_the_same_table_as_two_workers_and_runs_resume(tmp_path)
 
 def test_a_2x2_plant_trains_with_bound_indicators_on_reachable_levels(tmp_path):
     """The recipe's multivariable half reaches the model: its manifest has the bound indicators
-    and the teacher's bounds, the recorded command both flags, and the model runs within them."""
+    and the teacher's bounds, the refinement ran, the recorded command has all three flags, and
+    the model runs within its bounds."""
     plants = generate("mimo_ill", 1, 5)
     plants[0].setpoints = plants[0].setpoints[:1]
     job = plan(load_suite(write_plants(plants, tmp_path / "suite", "tiny", "test")), "lstmsnn", tmp_path / "out", 0,
@@ -76,7 +88,11 @@ def test_a_2x2_plant_trains_with_bound_indicators_on_reachable_levels(tmp_path):
     assert manifest["features"]["window"] == default_window("lstmsnn", load_plant_spec(job.plant.path))
     assert "bound indicators" in manifest["normalisation"]["description"]
     assert " --levels reachable " in training["command"]
-    assert training["command"].endswith(" --dagger-rounds 1 --bound-features")
+    steps = refine_steps(TINY.epochs)                      # the recipe's refinement, scaled to 2 epochs
+    assert 0 < steps < IMITATION_MIMO["refine_steps"] == refine_steps(IMITATION_EPOCHS)
+    assert training["command"].endswith(f" --dagger-rounds 1 --bound-features --refine-steps {steps}")
+    assert training["hyperparameters"]["refine_steps"] == steps
+    assert training["metrics"]["refinement"]["history"]["step"][-1] == steps
     assert result["summary"]["bound_violations"] == 0
 
 

@@ -72,13 +72,23 @@ IMITATION_SISO = {"window_scale": 2, "dagger_dither": 0.2}
 # (lstmsnn docstring, point 6), and a third of the jump levels are reachable steady outputs K u
 # (trainer.setpoints), which visit the strong direction of an ill-conditioned plant.  They keep
 # the derived window: twice it passed mimo_ill_11_03 but failed 11_19 and 11_23 (docs/generality.md).
-IMITATION_MIMO = {"bound_features": True}
+# Then 200 steps of closed-loop refinement (trainer.imitation.refine): on the slow ill-conditioned
+# plants a move's small error leaves the weak direction behind, which only the closed loop shows.
+IMITATION_MIMO = {"bound_features": True, "refine_steps": 200}
 MIMO_LEVELS = "reachable"
 
 
-def shape_options(n_y: int) -> dict:
-    """The recipe's ``Hyperparameters`` that depend on the plant's number of outputs."""
-    return IMITATION_SISO if n_y == 1 else IMITATION_MIMO
+def shape_options(n_y: int, epochs: int = IMITATION_EPOCHS) -> dict:
+    """The recipe's ``Hyperparameters`` that depend on the plant's number of outputs; a budget of
+    ``epochs`` epochs refines in proportion, so a tiny one refines briefly."""
+    if n_y == 1:
+        return IMITATION_SISO
+    return {**IMITATION_MIMO, "refine_steps": refine_steps(epochs)}
+
+
+def refine_steps(epochs: int) -> int:
+    """The recipe's closed-loop refinement steps for a job of ``epochs`` epochs."""
+    return max(1, round(IMITATION_MIMO["refine_steps"] * epochs / IMITATION_EPOCHS))
 
 
 def data_levels(n_y: int) -> str:
@@ -210,7 +220,7 @@ def _train_lstmsnn(job: JobSpec, spec, work: Path) -> tuple[Path, dict]:
     hp = Hyperparameters.for_arch("lstmsnn", seed=job.seed, epochs=epochs, batch_size=IMITATION_BATCH,
                                   setpoint_history_erase=IMITATION_SETPOINT_HISTORY_ERASE,
                                   dagger_rounds=min(IMITATION_DAGGER_ROUNDS, epochs - 1),
-                                  **shape_options(spec.n_y))
+                                  **shape_options(spec.n_y, epochs))
     out = work / f"{spec.name}_lstmsnn.onnx"
     command = (f"neuroctl suite run {job.plant.name}: neuroctl mpc-data --samples {job.budget.samples}"
                f" --levels {data_levels(spec.n_y)} (x3 profiles,"
@@ -218,7 +228,7 @@ def _train_lstmsnn(job: JobSpec, spec, work: Path) -> tuple[Path, dict]:
                f" --epochs {epochs} --batch-size {IMITATION_BATCH}"
                f" --setpoint-history-erase {IMITATION_SETPOINT_HISTORY_ERASE}"
                f" --dagger-rounds {hp.dagger_rounds}")
-    command += _flags(shape_options(spec.n_y))
+    command += _flags(shape_options(spec.n_y, epochs))
     res = train_imitation("lstmsnn", job.plant.path, data, str(out), hp, "cpu", command)
     for d in data:  # the data sets are reproducible from the seed; keep the result folder small
         Path(d).unlink()

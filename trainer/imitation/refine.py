@@ -162,11 +162,14 @@ def draw(demos: list[Demonstration], rng: np.random.Generator, batch: int, horiz
     return Start(x, w, u_prev), *(torch.stack(v, dim=1) for v in (sps, us, ys))
 
 
-def deviation(loop: ClosedLoop, policy, start: Start, y_sp, u_teacher, y_teacher, noise=None) -> torch.Tensor:
-    """Mean squared distance, in spans of each output and input, of the student's closed loop
-    from the teacher's over the segment."""
-    u, y = loop.run(policy, start, y_sp, noise)
+def distance(loop: ClosedLoop, u, y, u_teacher, y_teacher) -> torch.Tensor:
+    """D: the mean squared distance, in spans of each output and input, of one closed loop from another."""
     return (((y - y_teacher) / loop.y_span) ** 2).sum(-1).mean() + (((u - u_teacher) / loop.u_span) ** 2).sum(-1).mean()
+
+
+def deviation(loop: ClosedLoop, policy, start: Start, y_sp, u_teacher, y_teacher, noise=None) -> torch.Tensor:
+    """D of the student's closed loop from the teacher's over the segments."""
+    return distance(loop, *loop.run(policy, start, y_sp, noise), u_teacher, y_teacher)
 
 
 @torch.no_grad()
@@ -179,7 +182,7 @@ def validate(policy: torch.nn.Module, loop: ClosedLoop, demos: list[Demonstratio
     u_t, y_t = (torch.stack([getattr(d, k) for d in demos], dim=1) for k in ("u", "y_next"))
     start = Start(torch.stack([d.x[0] for d in demos]), None, torch.stack([d.u_prev[0] for d in demos]))
     u, y = loop.run(policy, start, y_sp)
-    dev = (((y - y_t) / loop.y_span) ** 2).sum(-1).mean() + (((u - u_t) / loop.u_span) ** 2).sum(-1).mean()
+    dev = distance(loop, u, y, u_t, y_t)
     ours, theirs = ((((v - y_sp) / loop.y_span) ** 2).sum(-1).mean(0) for v in (y, y_t))
     return float(dev), float((ours / theirs).mean())
 
