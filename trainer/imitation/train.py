@@ -278,6 +278,13 @@ def dagger_epochs(hp: Hyperparameters) -> list[int]:
     return [round(hp.epochs * (i + 1) / (hp.dagger_rounds + 1)) for i in range(hp.dagger_rounds)]
 
 
+def minibatch_loss(policy, xt: torch.Tensor, tt: torch.Tensor, wt: torch.Tensor, ct: torch.Tensor | None,
+                   idx: torch.Tensor) -> torch.Tensor:
+    """The training loss on rows ``idx``: weighted MSE, censored at the limits, in normalised action units."""
+    err = censored_error(policy.forward_normalised(xt[idx]), tt[idx], None if ct is None else ct[idx])
+    return torch.mean(wt[idx, None] * err ** 2)
+
+
 def fit(policy: torch.nn.Module, x_t: np.ndarray, a_t: np.ndarray, x_v: np.ndarray, a_v: np.ndarray,
         hp: Hyperparameters, device: torch.device, w_t: np.ndarray, w_v: np.ndarray, desc: str = "train",
         c_t: np.ndarray | None = None, c_v: np.ndarray | None = None, progress: bool = True,
@@ -322,9 +329,7 @@ def fit(policy: torch.nn.Module, x_t: np.ndarray, a_t: np.ndarray, x_v: np.ndarr
         perm = torch.randperm(len(xt), generator=gen).to(device)
         run_loss = 0.0
         for b in range(n_batches):
-            idx = perm[b * hp.batch_size:(b + 1) * hp.batch_size]
-            err = censored_error(policy.forward_normalised(xt[idx]), tt[idx], None if ct is None else ct[idx])
-            loss = torch.mean(wt[idx, None] * err ** 2)
+            loss = minibatch_loss(policy, xt, tt, wt, ct, perm[b * hp.batch_size:(b + 1) * hp.batch_size])
             opt.zero_grad(set_to_none=True)
             loss.backward()
             torch.nn.utils.clip_grad_norm_(policy.parameters(), hp.grad_clip)
@@ -397,6 +402,11 @@ def loss_plot_path(out: Path) -> Path:
     return out.with_name(out.stem + ".loss.png")
 
 
+def levels_of(runs: list[Run]) -> str:
+    """How the data drew its jump levels: the first set that records them, else the default."""
+    return next((r.meta["levels"] for r in runs if "levels" in r.meta), "diagonal")
+
+
 def _dagger_round(plant: PlantSpec, spec: FeatureSpec, hp: Hyperparameters, runs: list[Run], rms: np.ndarray,
                   weight_scale: float):
     """``fit``'s ``augment``: one DAgger round per call, each with its own seed.  The rollouts' teacher
@@ -404,8 +414,7 @@ def _dagger_round(plant: PlantSpec, spec: FeatureSpec, hp: Hyperparameters, runs
     that records its levels, else the default)."""
     from neuroctl.trainer.imitation.dagger import collect
 
-    bounds = teacher_bounds(runs[0], plant)
-    levels = next((r.meta["levels"] for r in runs if "levels" in r.meta), "diagonal")
+    bounds, levels = teacher_bounds(runs[0], plant), levels_of(runs)
     calls = iter(range(hp.dagger_rounds))
 
     def augment(policy):
@@ -430,14 +439,11 @@ def _refine(policy, plant: PlantSpec, spec: FeatureSpec, hp: Hyperparameters, ru
     ct = torch.as_tensor(c_t, dtype=torch.float32) if np.any(c_t) else None
 
     def imitation_loss(rng: np.random.Generator) -> torch.Tensor:
-        idx = torch.as_tensor(rng.integers(0, len(xt), hp.batch_size))
-        err = censored_error(policy.forward_normalised(xt[idx]), tt[idx], None if ct is None else ct[idx])
-        return torch.mean(wt[idx, None] * err ** 2)
+        return minibatch_loss(policy, xt, tt, wt, ct, torch.as_tensor(rng.integers(0, len(xt), hp.batch_size)))
 
-    levels = next((r.meta["levels"] for r in runs if "levels" in r.meta), "diagonal")
     return refine.refine(policy, refine.ClosedLoop(plant, spec), refine.teacher_settings(runs[0].meta.get("mpc", {})),
-                         hp.refine_steps, hp.refine_lr, hp.refine_anchor, imitation_loss, hp.seed, levels,
-                         rollout_length(plant))
+                         hp.refine_steps, hp.refine_lr, hp.refine_anchor, imitation_loss, hp.seed,
+                         levels_of(runs), rollout_length(plant))
 
 
 def train_imitation(arch: str, plant_name: str, data: list[str], out: str, hp: Hyperparameters,
