@@ -125,6 +125,7 @@ def demonstrations(loop: ClosedLoop, seed: int, steps: int, levels: str, setting
     from neuroctl.sim_bridge.plant import Plant
     from neuroctl.trainer.mpc_data import generate
 
+    t = lambda a: torch.as_tensor(np.asarray(a, float))  # noqa: E731
     out = []
     for i in range(ROLLOUTS):
         ds = generate(loop.plant, "jump", steps, seed=seed * 1000 + i, output_variance=0.0, settings=settings,
@@ -136,7 +137,6 @@ def demonstrations(loop: ClosedLoop, seed: int, steps: int, levels: str, setting
             xs.append(sim.x[0].copy())
             ys.append(sim.step(u[None])[0])
         u_prev = np.vstack([ds.u_init[None], ds.u[:-1]])
-        t = lambda a: torch.as_tensor(np.asarray(a, float))  # noqa: E731
         changes = np.flatnonzero(np.any(np.diff(ds.y_sp, axis=0), axis=1)) + 1
         windows = windows_from_log(loop.spec, ds.u, ds.y, ds.y_sp, ds.u_init)
         out.append(Demonstration(t(xs), t(windows), t(u_prev), t(ds.u), t(ys), t(ds.y_sp), changes))

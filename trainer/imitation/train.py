@@ -278,6 +278,15 @@ def dagger_epochs(hp: Hyperparameters) -> list[int]:
     return [round(hp.epochs * (i + 1) / (hp.dagger_rounds + 1)) for i in range(hp.dagger_rounds)]
 
 
+def training_tensors(policy, x_t: np.ndarray, a_t: np.ndarray, w_t: np.ndarray, c_t: np.ndarray | None,
+                     device: torch.device | str = "cpu"):
+    """The training set as ``minibatch_loss`` reads it: windows, normalised targets, weights scaled
+    to mean 1, and the limit signs (None where no target sits at a limit)."""
+    as_t = lambda a: torch.as_tensor(a, dtype=torch.float32, device=device)  # noqa: E731
+    ct = None if c_t is None or not np.any(c_t) else as_t(c_t)
+    return as_t(x_t), policy.normalised_action(as_t(a_t)), as_t(w_t / np.mean(w_t)), ct
+
+
 def minibatch_loss(policy, xt: torch.Tensor, tt: torch.Tensor, wt: torch.Tensor, ct: torch.Tensor | None,
                    idx: torch.Tensor) -> torch.Tensor:
     """The training loss on rows ``idx``: weighted MSE, censored at the limits, in normalised action units."""
@@ -298,13 +307,10 @@ def fit(policy: torch.nn.Module, x_t: np.ndarray, a_t: np.ndarray, x_v: np.ndarr
     and each epoch still takes as many minibatches as at the start (drawn from the grown set), so
     the learning-rate schedule and the cost per epoch stay as planned."""
     policy.to(device)
-    xt = torch.as_tensor(x_t, dtype=torch.float32, device=device)
+    xt, tt, wt, ct = training_tensors(policy, x_t, a_t, w_t, c_t, device)
     xv = torch.as_tensor(x_v, dtype=torch.float32, device=device)
-    tt = policy.normalised_action(torch.as_tensor(a_t, dtype=torch.float32, device=device))
     tv = policy.normalised_action(torch.as_tensor(a_v, dtype=torch.float32, device=device))
-    wt = torch.as_tensor(w_t / np.mean(w_t), dtype=torch.float32, device=device)
     wv = torch.as_tensor(w_v, dtype=torch.float32, device=device)
-    ct = None if c_t is None or not np.any(c_t) else torch.as_tensor(c_t, dtype=torch.float32, device=device)
     cv = None if ct is None else torch.as_tensor(c_v, dtype=torch.float32, device=device)
     lin = getattr(policy, "linear_path", None)
     if lin is not None:
@@ -432,11 +438,7 @@ def _refine(policy, plant: PlantSpec, spec: FeatureSpec, hp: Hyperparameters, ru
     from neuroctl.trainer.imitation import refine
     from neuroctl.trainer.imitation.dagger import rollout_length
 
-    x_t, a_t, w_t, c_t = train_set
-    xt = torch.as_tensor(x_t, dtype=torch.float32)
-    tt = policy.normalised_action(torch.as_tensor(a_t, dtype=torch.float32))
-    wt = torch.as_tensor(w_t / np.mean(w_t), dtype=torch.float32)
-    ct = torch.as_tensor(c_t, dtype=torch.float32) if np.any(c_t) else None
+    xt, tt, wt, ct = training_tensors(policy, *train_set)
 
     def imitation_loss(rng: np.random.Generator) -> torch.Tensor:
         return minibatch_loss(policy, xt, tt, wt, ct, torch.as_tensor(rng.integers(0, len(xt), hp.batch_size)))
