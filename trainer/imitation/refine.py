@@ -42,7 +42,13 @@ from neuroctl.runtime.plant_spec import PlantSpec
 
 ROLLOUTS = 8          # teacher demonstrations for training, and as many for validation
 BATCH = 32            # segments per gradient step
-HORIZON_FACTOR = 3    # segment length, in teacher prediction horizons
+# Segment length, in teacher prediction horizons.  The weak direction of an ill-conditioned plant
+# moves on the open-loop time scale, far slower than the horizon: with 3 horizons (60 samples on
+# mimo_ill_11_07, whose time constant is 72) the loss never saw the creep that cost the eval's MSE,
+# and 400 steps shrank validation D from 0.0029 to 0.0019 while the eval's worst MSE ratio rose
+# from 1.063 (200 steps) to 1.209.  With 8 the worst ratio fell on the three hardest 2x2 plants
+# (docs/generality.md, "Closed-loop refinement").
+HORIZON_FACTOR = 8
 VALIDATE_EVERY = 25   # gradient steps between validations
 WINDOW_SIGNALS = ("u_prev", "y", "y_sp")  # the row layout the rollouts build (LSTMSNN's)
 
