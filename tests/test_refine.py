@@ -127,7 +127,7 @@ def test_refinement_brings_a_timid_students_closed_loop_onto_the_teachers():
     timid = copy.deepcopy(student)
     result = refine.refine(student, refine.ClosedLoop(spec, features), refine.teacher_settings({}), steps=40,
                            lr=3e-3, anchor=0.0, imitation_loss=lambda rng: torch.zeros(()), seed=0,
-                           levels="diagonal", demo_steps=800)
+                           levels="diagonal", demo_steps=800, horizons=3)  # the tiny budget: 3 horizons, not 8
     assert result["best_step"] > 0 and result["validation_deviation_kept"] < result["validation_deviation_imitated"]
     span = float(spec.y_max[0] - spec.y_min[0])
     for sp in (-4.0, 2.5, 7.0):

@@ -12,7 +12,7 @@ gradient of how far its closed loop strays from the teacher's over a segment:
 
     1. demonstrations: ``ROLLOUTS`` noise-free runs of the MPC teacher (the data's settings)
        along seeded ``jump`` profiles drawn as the data's, with the plant's states replayed;
-    2. each step draws ``BATCH`` segments of ``HORIZON_FACTOR`` x the teacher's prediction horizon,
+    2. each step draws ``BATCH`` segments of ``horizons`` x the teacher's prediction horizon,
        half of them starting shortly before a set-point change (where the teacher acts), and rolls
        the student from the teacher's state, window and last input with gradient (backpropagation
        through time), the plant's measurement noise in the windows it reads;
@@ -42,13 +42,6 @@ from neuroctl.runtime.plant_spec import PlantSpec
 
 ROLLOUTS = 8          # teacher demonstrations for training, and as many for validation
 BATCH = 32            # segments per gradient step
-# Segment length, in teacher prediction horizons.  The weak direction of an ill-conditioned plant
-# moves on the open-loop time scale, far slower than the horizon: with 3 horizons (60 samples on
-# mimo_ill_11_07, whose time constant is 72) the loss never saw the creep that cost the eval's MSE,
-# and 400 steps shrank validation D from 0.0029 to 0.0019 while the eval's worst MSE ratio rose
-# from 1.063 (200 steps) to 1.209.  With 8 the worst ratio fell on the three hardest 2x2 plants
-# (docs/generality.md, "Closed-loop refinement").
-HORIZON_FACTOR = 8
 VALIDATE_EVERY = 25   # gradient steps between validations
 WINDOW_SIGNALS = ("u_prev", "y", "y_sp")  # the row layout the rollouts build (LSTMSNN's)
 
@@ -195,11 +188,12 @@ def validate(policy: torch.nn.Module, loop: ClosedLoop, demos: list[Demonstratio
 
 def refine(policy: torch.nn.Module, loop: ClosedLoop, settings, steps: int, lr: float, anchor: float,
            imitation_loss: Callable[[np.random.Generator], torch.Tensor], seed: int, levels: str,
-           demo_steps: int) -> dict:
+           demo_steps: int, horizons: int) -> dict:
     """Refine ``policy`` in place for ``steps`` gradient steps (module docstring); keeps the best
-    on validation.  ``imitation_loss(rng)``: the trainer's loss on a random training minibatch."""
+    on validation.  ``imitation_loss(rng)``: the trainer's loss on a random training minibatch;
+    ``horizons``: the segments' length in teacher prediction horizons."""
     rng = np.random.default_rng([seed, 0x2EF1])
-    horizon = HORIZON_FACTOR * settings.horizon
+    horizon = horizons * settings.horizon
     train, val = (demonstrations(loop, s, demo_steps, levels, settings) for s in (seed + 101, seed + 202))
     noise_gen = torch.Generator().manual_seed(seed)
     opt = torch.optim.Adam(policy.parameters(), lr=lr)

@@ -94,6 +94,13 @@ class Hyperparameters:
     refine_steps: int = 0
     refine_lr: float = 3e-4
     refine_anchor: float = 1.0     # weight of the imitation loss beside the closed-loop deviation
+    # Segment length, in teacher prediction horizons.  An ill-conditioned plant's weak direction
+    # moves on the open-loop time scale, far slower than the horizon: with 3 (60 samples on
+    # mimo_ill_11_07, time constant 72) the loss never saw the creep that the eval's MSE pays for,
+    # and 400 steps shrank the validation deviation from 0.0029 to 0.0019 while the eval's worst
+    # MSE ratio rose from 1.063 (200 steps) to 1.209.  With 8 it fell on the three hardest 2x2
+    # plants (docs/generality.md, "Closed-loop refinement").
+    refine_horizons: int = 8
 
     @classmethod
     def for_arch(cls, arch: str, **overrides) -> Hyperparameters:
@@ -445,7 +452,7 @@ def _refine(policy, plant: PlantSpec, spec: FeatureSpec, hp: Hyperparameters, ru
 
     return refine.refine(policy, refine.ClosedLoop(plant, spec), refine.teacher_settings(runs[0].meta.get("mpc", {})),
                          hp.refine_steps, hp.refine_lr, hp.refine_anchor, imitation_loss, hp.seed,
-                         levels_of(runs), rollout_length(plant))
+                         levels_of(runs), rollout_length(plant), hp.refine_horizons)
 
 
 def train_imitation(arch: str, plant_name: str, data: list[str], out: str, hp: Hyperparameters,
