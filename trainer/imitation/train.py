@@ -99,7 +99,7 @@ class Hyperparameters:
     # mimo_ill_11_07, time constant 72) the loss never saw the creep that the eval's MSE pays for,
     # and 400 steps shrank the validation deviation from 0.0029 to 0.0019 while the eval's worst
     # MSE ratio rose from 1.063 (200 steps) to 1.209.  With 8 it fell on the three hardest 2x2
-    # plants (docs/generality.md, "Closed-loop refinement").
+    # plants (docs/generality.md, "What changed since 23 of 24").
     refine_horizons: int = 8
 
     @classmethod
