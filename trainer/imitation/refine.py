@@ -193,7 +193,7 @@ def refine(policy: torch.nn.Module, loop: ClosedLoop, settings, steps: int, lr: 
     on validation.  ``imitation_loss(rng)``: the trainer's loss on a random training minibatch;
     ``horizons``: the segments' length in teacher prediction horizons."""
     rng = np.random.default_rng([seed, 0x2EF1])
-    horizon = horizons * settings.horizon
+    horizon = min(horizons * settings.horizon, demo_steps // 2)  # a long teacher horizon still leaves starts to draw
     train, val = (demonstrations(loop, s, demo_steps, levels, settings) for s in (seed + 101, seed + 202))
     noise_gen = torch.Generator().manual_seed(seed)
     opt = torch.optim.Adam(policy.parameters(), lr=lr)
